@@ -1,0 +1,29 @@
+from glob import glob
+
+from setuptools import find_packages, setup
+
+package_name = 'cdlr_driver'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test', 'test.*']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name + '/config', glob('config/*.yaml')),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='CDLR team',
+    maintainer_email='cdlr@example.org',
+    description='Simulated hardware driver of the CDLR (plant integration, sensors, torque commands, brake) and MCAP bag recorder and player.',
+    license='Apache-2.0',
+    entry_points={
+        'console_scripts': [
+            'driver = cdlr_driver.driver_node:main',
+            'record = cdlr_driver.bag.record_cli:main',
+            'play = cdlr_driver.bag.play_cli:main',
+        ],
+    },
+)

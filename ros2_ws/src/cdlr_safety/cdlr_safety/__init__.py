@@ -1,0 +1,1 @@
+"""cdlr_safety."""

@@ -1,0 +1,33 @@
+#!/usr/bin/env bash
+# Idempotent set-up: creates .venv from requirements.txt (once, or when the
+# file changes), builds the colcon workspace (incrementally), and prints the
+# line to source. Sourced by the other scripts; safe to run on its own.
+set -euo pipefail
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+VENV="${CDLR_VENV:-$ROOT/.venv}"
+PY="${PYTHON:-python3}"
+
+if ! "$PY" -c 'import sys; sys.exit(sys.version_info < (3, 11))'; then
+  echo "bootstrap: Python 3.11+ is required (found $("$PY" --version 2>&1))" >&2; exit 1
+fi
+
+stamp="$VENV/.requirements.sha256"
+want="$(sha256sum "$ROOT/requirements.txt" | cut -d' ' -f1)"
+if [ ! -x "$VENV/bin/python" ] || [ "$(cat "$stamp" 2>/dev/null)" != "$want" ]; then
+  echo "bootstrap: creating $VENV from requirements.txt ..." >&2
+  "$PY" -m venv "$VENV"
+  if ! "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check \
+       -r "$ROOT/requirements.txt" > "$VENV/pip-install.log" 2>&1; then
+    grep -v "is ignored: it is neither a file nor a directory" "$VENV/pip-install.log" >&2
+    echo "bootstrap: pip install failed (full log: $VENV/pip-install.log)" >&2; exit 1
+  fi
+  echo "$want" > "$stamp"
+fi
+
+# colcon builds only what changed; its output goes to a log file unless it fails.
+cd "$ROOT/ros2_ws"
+if ! "$VENV/bin/colcon" build --event-handlers console_direct- > "$ROOT/ros2_ws/build.log" 2>&1; then
+  cat "$ROOT/ros2_ws/build.log" >&2
+  echo "bootstrap: colcon build failed (log above, also in ros2_ws/build.log)" >&2
+  exit 1
+fi

@@ -1,0 +1,13 @@
+# Source me: activates .venv and the built workspace (after scripts/bootstrap.sh).
+_cdlr_root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+# shellcheck disable=SC1091
+. "${CDLR_VENV:-$_cdlr_root/.venv}/bin/activate"
+# The PyPI wheels install the ament index under the venv prefix.
+export AMENT_PREFIX_PATH="${VIRTUAL_ENV}${AMENT_PREFIX_PATH:+:$AMENT_PREFIX_PATH}"
+# colcon's setup scripts reference unset variables; relax nounset while sourcing.
+_cdlr_u=$-; set +u
+# shellcheck disable=SC1091
+. "$_cdlr_root/ros2_ws/install/setup.bash"
+case $_cdlr_u in *u*) set -u;; esac
+export RMW_IMPLEMENTATION="${RMW_IMPLEMENTATION:-rmw_fastrtps_cpp}"
+unset _cdlr_u
