@@ -131,3 +131,19 @@ def default_home(config: RobotConfig) -> np.ndarray:
     """The pose where the encoders are zeroed: centre of the box at z = 0.5 m."""
     cx, cy = config.workspace_center_xy
     return np.array([cx, cy, 0.5])
+
+
+class EncoderPoseEstimator:
+    """P and dP/dt from drum angles and rates: forward kinematics warm-started
+    from the previous estimate, and dP = J^+ dL with dL = -r omega."""
+
+    def __init__(self, kinematics: Kinematics, initial_guess: np.ndarray | None = None):
+        self.kin = kinematics
+        self.P = None if initial_guess is None else np.asarray(initial_guess, dtype=float).copy()
+
+    def update(self, theta: np.ndarray, omega: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        P = self.kin.forward_from_angles(theta, self.P)
+        J = jacobian(self.kin.pulleys, P)
+        V, *_ = np.linalg.lstsq(J, -self.kin.r * np.asarray(omega, dtype=float), rcond=None)
+        self.P = P
+        return P, V

@@ -1,0 +1,281 @@
+"""FSMVA controller node: `ros2 run cdlr_control fsmva`.
+
+A thin ROS shell around cdlr_control.controller.FsmvaController (the
+ROS-free rule class, as ros2_controllers separates the admittance rule from its
+controller): it pairs each encoder sample with the tension sample of the same
+stamp, feeds them with the tracker samples and the latest S_index to the
+controller, and publishes the motor command stamped with the sensor sample it
+was computed from. Every controller parameter is a ROS parameter of the same
+dotted name (e.g. `admittance`, `smc.phi`, `admittance.active.alpha`); the
+dynamic ones can be changed while running and are validated.
+"""
+from __future__ import annotations
+
+import json
+import math
+import time
+
+import numpy as np
+import yaml
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PointStamped, WrenchStamped
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool, Float64
+
+from cdlr_sim import ros_common as rc
+from cdlr_sim.config import ConfigError, load_config
+
+from .controller import FsmvaController
+
+NODE_PARAMS = [
+    rc.Param('robot_config', '', 'robot YAML file (empty: the packaged default)'),
+    rc.Param('lockstep', False, 'deterministic lockstep: wait for the S_index of the previous sample'),
+    rc.Param('wait_for_index', True, 'lockstep: wait for S_index at all (false when running without supervisor)'),
+    rc.Param('sync_mode', 'exact', 'exact: pair encoders and tensions with equal stamps; latest',
+             choices=('exact', 'latest')),
+    rc.Param('status_rate', 50.0, 'controller_state rate (Hz)', lo=0.1, hi=1000.0),
+    rc.Param('publish_references', True, 'publish /cdlr/reference, commanded_position, interaction_force'),
+]
+# Controller parameters that are structural and fixed for a run.
+STATIC = {'control_rate', 'trajectory', 'trajectory_params'}
+
+
+def _ros_value(v):
+    if isinstance(v, tuple):
+        return [float(x) for x in v]
+    if isinstance(v, dict):
+        return json.dumps(v)
+    if isinstance(v, (np.floating,)):
+        return float(v)
+    return v
+
+
+class FsmvaNode(Node):
+    def __init__(self):
+        super().__init__('cdlr_fsmva')
+        p = rc.declare_parameters(self, NODE_PARAMS)
+        self.p = p
+        try:
+            self.config = load_config(p['robot_config'] or None)
+        except ConfigError as exc:
+            raise rc.ParameterError(f"parameter 'robot_config': {exc}") from None
+        # declare every controller parameter with the library's default
+        defaults = FsmvaController(self.config).get_parameters()
+        self.defaults = defaults
+        overrides = {}
+        for name, default in defaults.items():
+            value = self.declare_parameter(name, _ros_value(default),
+                                           ParameterDescriptor(dynamic_typing=True,
+                                                               read_only=name in STATIC)).value
+            if value != _ros_value(default):
+                overrides[name] = self._from_ros(name, value)
+        try:
+            self.ctrl = FsmvaController(self.config, overrides)
+        except ValueError as exc:
+            raise rc.ParameterError(f'parameter {exc}') from None
+        self.add_on_set_parameters_callback(self.on_set_parameters)
+
+        self.dt = 1.0 / float(self.ctrl.get_parameters()['control_rate'])
+        self.index = None
+        self.index_count = 0
+        self.index_rx_t = None        # sensor time of the last sample when the index arrived
+        self.tracker_buf = []
+        self.pending = []             # samples waiting for their S_index (lockstep)
+        self.processed = 0
+        self.estop = False
+        self.brake = False
+        self.last_t = 0.0
+        self.rejected = {'encoders': 0, 'tensions': 0, 'optical_position': 0, 'safety_index': 0}
+        self.status_every = max(1, round(1.0 / (self.dt * p['status_rate'])))
+        self.step_cost = []
+
+        q = rc.CONTROL_QOS
+        self.pub_cmd = self.create_publisher(JointState, rc.MOTOR_COMMAND, q)
+        self.pub_ref = self.create_publisher(PointStamped, rc.REFERENCE, q)
+        self.pub_xc = self.create_publisher(PointStamped, rc.COMMANDED_POSITION, q)
+        self.pub_force = self.create_publisher(WrenchStamped, rc.INTERACTION_FORCE, q)
+        self.pub_state = self.create_publisher(DiagnosticArray, rc.CONTROLLER_STATE, rc.STATUS_QOS)
+        self.sync = rc.StampSync(self.on_sample, exact=p['sync_mode'] == 'exact')
+        self.create_subscription(JointState, rc.ENCODERS, self.on_encoders, q)
+        self.create_subscription(JointState, rc.TENSIONS, self.on_tensions, q)
+        self.create_subscription(PointStamped, rc.OPTICAL_POSITION, self.on_tracker, q)
+        self.create_subscription(Float64, rc.SAFETY_INDEX, self.on_index, q)
+        self.create_subscription(Bool, rc.ESTOP, self.on_estop, rc.LATCHED_QOS)
+        self.create_subscription(Bool, rc.BRAKE, self.on_brake, rc.LATCHED_QOS)
+        params = self.ctrl.get_parameters()
+        self.get_logger().info(
+            f"fsmva ready: trajectory {params['trajectory']}, admittance {params['admittance']} "
+            f"({params['admittance_preset']}), {params['control_rate']:.0f} Hz, servo gain "
+            f"{self.ctrl.servo_velocity_gain:.3g} N m s/rad{', lockstep' if p['lockstep'] else ''}")
+
+    def _from_ros(self, name, value):
+        default = self.defaults.get(name)
+        if isinstance(default, tuple):
+            return tuple(float(x) for x in value)
+        if isinstance(default, dict):
+            try:
+                parsed = yaml.safe_load(value) if isinstance(value, str) else value
+            except yaml.YAMLError as exc:
+                raise ValueError(f"'{name}': not valid YAML/JSON: {exc}") from None
+            if not isinstance(parsed, dict):
+                raise ValueError(f"'{name}' = {value!r}: expected a mapping")
+            return parsed
+        if isinstance(default, float) and isinstance(value, int) and not isinstance(value, bool):
+            return float(value)
+        return value
+
+    def on_set_parameters(self, changes) -> SetParametersResult:
+        ctrl_changes = {}
+        for c in changes:
+            if c.name in self.defaults:
+                if c.name in STATIC:
+                    return SetParametersResult(successful=False,
+                                               reason=f"parameter '{c.name}' cannot change while running")
+                try:
+                    ctrl_changes[c.name] = self._from_ros(c.name, c.value)
+                except ValueError as exc:
+                    return SetParametersResult(successful=False, reason=str(exc))
+            elif c.name != 'use_sim_time':
+                return SetParametersResult(successful=False, reason=f"parameter '{c.name}' cannot change while running")
+        if ctrl_changes:
+            try:
+                self.ctrl.set_parameters(ctrl_changes)
+            except ValueError as exc:
+                return SetParametersResult(successful=False, reason=f'parameter {exc}')
+            self.get_logger().info(f'parameters changed: {ctrl_changes}')
+        return SetParametersResult(successful=True)
+
+    # ---- inputs ------------------------------------------------------------
+    def on_encoders(self, msg: JointState):
+        if list(msg.name) != list(rc.MOTOR_NAMES) or len(msg.position) != 4 or len(msg.velocity) != 4 \
+                or not (rc.all_finite(msg.position) and rc.all_finite(msg.velocity)):
+            self.rejected['encoders'] += 1
+            return
+        self.sync.push_primary(msg)
+
+    def on_tensions(self, msg: JointState):
+        if list(msg.name) != list(rc.CABLE_NAMES) or len(msg.effort) != 4 or not rc.all_finite(msg.effort):
+            self.rejected['tensions'] += 1
+            return
+        self.sync.push_secondary(msg)
+
+    def on_tracker(self, msg: PointStamped):
+        v = (msg.point.x, msg.point.y, msg.point.z)
+        if msg.header.frame_id != rc.BASE_FRAME or not rc.all_finite(v):
+            self.rejected['optical_position'] += 1
+            return
+        self.tracker_buf.append((rc.stamp_to_ns(msg.header.stamp) * 1e-9, np.array(v)))
+
+    def on_index(self, msg: Float64):
+        if not (math.isfinite(msg.data) and 0.0 <= msg.data <= 1.0):
+            self.rejected['safety_index'] += 1
+            self.index = 0.0          # an unreadable index is the most conservative one
+        else:
+            self.index = msg.data
+        self.index_count += 1
+        self.index_rx_t = self.last_t
+        self._drain()
+
+    def on_estop(self, msg: Bool):
+        self.estop = bool(msg.data)
+        self._update_freeze()
+
+    def on_brake(self, msg: Bool):
+        self.brake = bool(msg.data)
+        self._update_freeze()
+
+    def _update_freeze(self):
+        hold = self.estop or self.brake
+        if hold and not self.ctrl.frozen:
+            self.ctrl.freeze()
+            self.get_logger().warning('frozen: ' + ('e-stop' if self.estop else 'driver brake'))
+        elif not hold and self.ctrl.frozen:
+            self.ctrl.resume(self.last_t)
+            self.get_logger().warning('resumed after reset')
+
+    def on_sample(self, enc: JointState, ten: JointState):
+        self.pending.append((enc, ten))
+        self._drain()
+
+    def _drain(self):
+        lock = self.p['lockstep'] and self.p['wait_for_index']
+        while self.pending and (not lock or self.index_count >= self.processed):
+            enc, ten = self.pending.pop(0)
+            self.compute(enc, ten)
+
+    # ---- the control step --------------------------------------------------
+    def compute(self, enc: JointState, ten: JointState):
+        c0 = time.perf_counter()
+        t = rc.stamp_to_ns(enc.header.stamp) * 1e-9
+        self.last_t = t
+        tracker, self.tracker_buf = self.tracker_buf, []
+        age = None if self.index_rx_t is None else max(0.0, t - self.index_rx_t)
+        cmd, status = self.ctrl.step(t, enc.position, enc.velocity, ten.effort, tracker=tracker or None,
+                                     s_index=self.index, s_index_age=age)
+        self.processed += 1
+        out = JointState()
+        out.header.stamp = enc.header.stamp
+        out.name = list(rc.MOTOR_NAMES)
+        out.effort = [float(v) for v in cmd.torque]
+        out.velocity = [] if cmd.velocity_reference is None else [float(v) for v in cmd.velocity_reference]
+        out.position = [float(v) for v in cmd.angle_reference]
+        self.pub_cmd.publish(out)
+        if status is not None:
+            if self.p['publish_references']:
+                self._point(self.pub_ref, enc.header.stamp, status.X_d)
+                self._point(self.pub_xc, enc.header.stamp, status.X_c)
+                w = WrenchStamped()
+                w.header.stamp = enc.header.stamp
+                w.header.frame_id = rc.BASE_FRAME
+                w.wrench.force.x, w.wrench.force.y, w.wrench.force.z = (float(v) for v in status.F_hat)
+                self.pub_force.publish(w)
+            if self.processed % self.status_every == 0:
+                self.publish_state(enc.header.stamp, status)
+        self.step_cost.append(time.perf_counter() - c0)
+        if len(self.step_cost) > 5000:
+            self.step_cost = self.step_cost[-1000:]
+
+    def _point(self, pub, stamp, X):
+        m = PointStamped()
+        m.header.stamp = stamp
+        m.header.frame_id = rc.BASE_FRAME
+        m.point.x, m.point.y, m.point.z = (float(v) for v in X)
+        pub.publish(m)
+
+    def publish_state(self, stamp, s):
+        kv = {'mode': s.mode, 'phase': str(s.phase), 'frozen': str(s.frozen).lower(),
+              'S_index_used': f'{s.S:.6g}', 'S_index_stale': str(s.s_stale).lower(),
+              'feasible': str(bool(s.feasible)).lower(), 'admittance_saturated': str(bool(s.saturated)).lower(),
+              't_ref': f'{s.t_ref:.6f}'}
+        for i, a in enumerate('xyz'):
+            kv[f'M_d_{a}'] = f'{float(s.M_d[i]):.6g}'
+            kv[f'B_d_{a}'] = f'{float(s.B_d[i]):.6g}'
+            kv[f'K_d_{a}'] = f'{float(s.K_d[i]):.6g}'
+            kv[f'dX_{a}'] = f'{float(s.dX[i]):.6g}'
+            kv[f'F_hat_{a}'] = f'{float(s.F_hat[i]):.6g}'
+        for i in range(4):
+            kv[f's_{i + 1}'] = f'{float(s.s[i]):.6g}'
+            kv[f'eps_{i + 1}'] = f'{float(s.eps[i]):.6g}'
+            kv[f'T_ff_{i + 1}'] = f'{float(s.T_ff[i]):.6g}'
+        cost = np.array(self.step_cost[-500:]) * 1e3
+        kv['step_cost_ms_p50'] = f'{np.percentile(cost, 50):.4f}'
+        kv['step_cost_ms_p99'] = f'{np.percentile(cost, 99):.4f}'
+        kv.update({f'rejected_{k}': str(v) for k, v in self.rejected.items()})
+        st = DiagnosticStatus(name='cdlr_fsmva', hardware_id='cdlr',
+                              level=DiagnosticStatus.WARN if (s.frozen or s.s_stale) else DiagnosticStatus.OK,
+                              message='frozen' if s.frozen else f'{s.mode} ({s.phase})')
+        st.values = [KeyValue(key=k, value=v) for k, v in kv.items()]
+        arr = DiagnosticArray()
+        arr.header.stamp = stamp
+        arr.status = [st]
+        self.pub_state.publish(arr)
+
+
+def main(argv=None):
+    return rc.run_node('fsmva', FsmvaNode, argv)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

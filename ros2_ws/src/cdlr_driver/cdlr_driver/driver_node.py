@@ -1,0 +1,451 @@
+"""Simulated CDLR hardware driver: `ros2 run cdlr_driver driver`.
+
+Integrates the cdlr_sim plant, publishes encoders, tensions and the optical
+tracker from the sensor models, applies motor commands through a simulated
+servo drive, and brakes (locks the drums) on e-stop, on an unsafe heartbeat,
+and when commands or the supervisor's heartbeat stop arriving.
+
+Two clock modes: `wall` (real time, absolute-deadline loop) and `sim`
+(publishes /clock; with `lockstep` the plant advances one control period only
+when the controller's command for the previous sensor sample and the
+supervisor's heartbeat for it have arrived, so runs are deterministic and may
+run faster than real time).
+"""
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import replace
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PointStamped, WrenchStamped
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool, Float64, Float64MultiArray
+from std_srvs.srv import Trigger
+
+from cdlr_sim import ros_common as rc
+from cdlr_sim.config import ConfigError, load_config
+from cdlr_sim.patient import make_patient
+from cdlr_sim.plant import Plant
+from cdlr_sim.sensors import SensorSuite, ideal_sensor_config
+
+from .brake import BrakeLatch
+from .stats import LatencyStats
+
+PARAMS = [
+    rc.Param('robot_config', '', 'robot YAML file (empty: the packaged default)'),
+    rc.Param('clock_mode', 'wall', 'wall: real time; sim: publish /clock', choices=('wall', 'sim')),
+    rc.Param('lockstep', True, 'sim mode: advance only when the command for the last sample arrived'),
+    rc.Param('realtime_factor', 1.0, 'sim mode without lockstep: simulated s per wall s (0 = as fast as possible)',
+             lo=0.0, hi=1000.0),
+    rc.Param('control_rate', 1000.0, 'plant step and encoder rate (Hz)', lo=10.0, hi=10000.0),
+    rc.Param('tension_rate', 0.0, 'tension publish rate (Hz); 0 = control_rate', lo=0.0, hi=10000.0),
+    rc.Param('tracker_rate', 0.0, 'optical tracker rate (Hz); 0 = robot config value', lo=0.0, hi=10000.0),
+    rc.Param('substep', 2.0e-4, 'plant integrator substep (s)', lo=1e-6, hi=1e-2),
+    rc.Param('seed', 0, 'seed of every sensor noise source', lo=0, hi=2 ** 31 - 1),
+    rc.Param('sensor_noise', True, 'false: ideal sensors (no noise, no dropouts; quantisation kept)'),
+    rc.Param('initial_position', [0.25, 0.84, 0.38], 'start pose of P (m); the plant starts at rest there'),
+    rc.Param('servo_velocity_gain', 1.2, 'drive velocity-loop gain (N m s/rad) on the command velocity reference',
+             lo=0.0, hi=100.0),
+    rc.Param('command_timeout_periods', 20, 'brake when no valid command for this many control periods',
+             lo=1, hi=100000),
+    rc.Param('heartbeat_timeout', 0.1, 'brake when no safety index for this long (s); 0 disables',
+             lo=0.0, hi=60.0),
+    rc.Param('brake_on_index_below', 0.01, 'brake when the heartbeat S_index is below this; <= 0 disables',
+             lo=-1.0, hi=1.0),
+    rc.Param('lockstep_wait_timeout', 0.5, 'lockstep: wall seconds to wait for a command before stepping without',
+             lo=0.001, hi=600.0),
+    rc.Param('wait_for_peers', True, 'lockstep: start stepping only once controller and supervisor are connected'),
+    rc.Param('patient_type', 'none', 'built-in simulated patient force model', choices=('none', 'constant', 'scripted')),
+    rc.Param('patient_force', [0.0, 0.0, -10.0], 'constant patient force at P (N)'),
+    rc.Param('patient_start_time', 0.0, 'time the built-in patient force starts (s)', lo=0.0, hi=1e6),
+    rc.Param('duration', 0.0, 'stop after this much simulated time (s); 0 = run until SIGINT', lo=0.0, hi=1e7),
+    rc.Param('stats_file', '', 'write timing statistics (JSON) here at shutdown'),
+    rc.Param('diagnostics_rate', 10.0, 'driver diagnostics rate (Hz)', lo=0.1, hi=100.0),
+]
+
+
+class DriverNode(Node):
+    def __init__(self):
+        super().__init__('cdlr_driver')
+        p = rc.declare_parameters(self, PARAMS)
+        rc.install_parameter_guard(self, PARAMS)
+        self.p = p
+        try:
+            self.config = load_config(p['robot_config'] or None)
+        except ConfigError as exc:
+            raise rc.ParameterError(f"parameter 'robot_config': {exc}") from None
+        self.sim = p['clock_mode'] == 'sim'
+        self.lockstep = self.sim and p['lockstep']
+        self.dt_ns = int(round(1e9 / p['control_rate']))
+        self.dt = self.dt_ns * 1e-9
+        if p['substep'] > self.dt:
+            raise rc.ParameterError(f"parameter 'substep' = {p['substep']}: must not exceed the control period {self.dt}")
+        tracker_rate = p['tracker_rate'] or self.config.sensors.tracker_rate
+        self.tension_every = max(1, round(p['control_rate'] / p['tension_rate'])) if p['tension_rate'] else 1
+        P0 = np.asarray(p['initial_position'], dtype=float)
+        self._check_start_pose(P0)
+        try:
+            self.plant = Plant(self.config, P0, substep=p['substep'],
+                               servo_velocity_gain=p['servo_velocity_gain'])
+        except ValueError as exc:
+            raise rc.ParameterError(f"parameter 'initial_position' = {P0.tolist()}: {exc}") from None
+        sensor_cfg = replace(self.config.sensors, tracker_rate=tracker_rate)
+        if not p['sensor_noise']:
+            sensor_cfg = ideal_sensor_config(sensor_cfg)
+        self.sensors = SensorSuite(self.config, seed=p['seed'], sensors=sensor_cfg)
+        self.patient = make_patient({'type': p['patient_type'], 'force': p['patient_force'],
+                                     'start_time': p['patient_start_time']})
+        self.external_patient_force = np.zeros(3)
+
+        # Command state: feed-forward torque, optional velocity reference.
+        self.cmd_torque = self.plant.holding_torque().copy()
+        self.cmd_velocity = None
+        self.cmd_stamp_ns = -1
+        self.last_cmd_step = 0            # step index when the last valid command arrived
+        self.have_command = False
+        self.rejected = {'command_nonfinite': 0, 'command_size': 0, 'command_names': 0,
+                         'patient_force': 0, 'late_command': 0}
+        self.heartbeat_count = 0
+        self.last_heartbeat_wall = None
+        self.last_index = math.nan
+        self.brake = BrakeLatch()
+        self.step_index = 0
+        self.t_ns = 0 if self.sim else self.get_clock().now().nanoseconds
+        self.t0_ns = self.t_ns
+        self.stats = LatencyStats()
+
+        q = rc.CONTROL_QOS
+        self.pub_enc = self.create_publisher(JointState, rc.ENCODERS, q)
+        self.pub_ten = self.create_publisher(JointState, rc.TENSIONS, q)
+        self.pub_opt = self.create_publisher(PointStamped, rc.OPTICAL_POSITION, q)
+        self.pub_true = self.create_publisher(PointStamped, rc.TRUE_POSITION, q)
+        self.pub_brake = self.create_publisher(Bool, rc.BRAKE, rc.LATCHED_QOS)
+        self.pub_diag = self.create_publisher(DiagnosticArray, rc.DRIVER_DIAGNOSTICS, rc.STATUS_QOS)
+        self.pub_clock = self.create_publisher(Clock, rc.CLOCK, rc.CLOCK_QOS) if self.sim else None
+        self.create_subscription(JointState, rc.MOTOR_COMMAND, self.on_motor_command, q)
+        self.create_subscription(Float64MultiArray, rc.TORQUE_COMMAND, self.on_torque_command, q)
+        self.create_subscription(Float64, rc.SAFETY_INDEX, self.on_heartbeat, q)
+        self.create_subscription(Bool, rc.ESTOP, self.on_estop, rc.LATCHED_QOS)
+        self.create_subscription(WrenchStamped, rc.PATIENT_FORCE, self.on_patient_force, q)
+        self.create_service(Trigger, rc.DRIVER_RESET, self.on_reset)
+        self._publish_brake()
+        self.diag_every = max(1, round(p['control_rate'] / p['diagnostics_rate']))
+        self.finished = False
+        self.get_logger().info(
+            f"driver ready: {p['clock_mode']} clock{' lockstep' if self.lockstep else ''}, "
+            f"{p['control_rate']:.0f} Hz, substep {p['substep'] * 1e3:.2f} ms, tracker {tracker_rate:.0f} Hz, "
+            f"elastic group {self.config.elastic_group_name}, start {P0.tolist()}")
+
+    def _check_start_pose(self, P0):
+        lo = np.array([self.config.workspace_x[0], self.config.workspace_y[0], self.config.workspace_z[0]])
+        hi = np.array([self.config.workspace_x[1], self.config.workspace_y[1], self.config.workspace_z[1]])
+        if P0.shape != (3,) or np.any(P0 < lo) or np.any(P0 > hi):
+            raise rc.ParameterError(f"parameter 'initial_position' = {P0.tolist()}: outside the workspace box "
+                                    f"{lo.tolist()}..{hi.tolist()}")
+
+    # ---- inputs ------------------------------------------------------------
+    def on_motor_command(self, msg: JointState):
+        if list(msg.name) != list(rc.MOTOR_NAMES):
+            self.rejected['command_names'] += 1
+            return
+        if len(msg.effort) != 4 or len(msg.velocity) not in (0, 4):
+            self.rejected['command_size'] += 1
+            return
+        if not (rc.all_finite(msg.effort) and rc.all_finite(msg.velocity)):
+            self.rejected['command_nonfinite'] += 1
+            return
+        self._accept(np.array(msg.effort), np.array(msg.velocity) if len(msg.velocity) else None,
+                     rc.stamp_to_ns(msg.header.stamp))
+
+    def on_torque_command(self, msg: Float64MultiArray):
+        if len(msg.data) != 4:
+            self.rejected['command_size'] += 1
+            return
+        if not rc.all_finite(msg.data):
+            self.rejected['command_nonfinite'] += 1
+            return
+        self._accept(np.array(msg.data), None, None)
+
+    def _accept(self, torque, velocity, stamp_ns):
+        if self.lockstep and stamp_ns is not None and stamp_ns < self.cmd_stamp_ns:
+            self.rejected['late_command'] += 1
+            return
+        self.cmd_torque = torque
+        self.cmd_velocity = velocity
+        self.cmd_stamp_ns = stamp_ns if stamp_ns is not None else self.t_ns
+        if not self.have_command:
+            self.have_command = True
+            self._release_startup('awaiting_first_command')
+        self.last_cmd_step = self.step_index
+        if stamp_ns is not None and not self.sim:
+            self.stats.add('sensor_to_command_ms', (time.time_ns() - stamp_ns) * 1e-6)
+
+    def on_heartbeat(self, msg: Float64):
+        self.heartbeat_count += 1
+        if self.last_heartbeat_wall is None:
+            self.last_heartbeat_wall = time.monotonic()
+            self._release_startup('awaiting_first_heartbeat')
+        self.last_heartbeat_wall = time.monotonic()
+        self.last_index = msg.data
+        thr = self.p['brake_on_index_below']
+        if thr > 0 and not (msg.data >= thr):     # NaN counts as unsafe
+            self._engage('index_below_threshold', msg.data)
+
+    def on_estop(self, msg: Bool):
+        if msg.data:
+            self._engage('estop', 1.0)
+        else:
+            self.brake.clear('estop')
+            self._publish_brake()
+
+    def on_patient_force(self, msg: WrenchStamped):
+        f = msg.wrench.force
+        v = (f.x, f.y, f.z)
+        if not rc.all_finite(v):
+            self.rejected['patient_force'] += 1
+            return
+        self.external_patient_force = np.array(v)
+
+    def on_reset(self, request, response):
+        # The supervisor's latched e-stop is not ours to clear: it goes with /cdlr/estop.
+        problems = []
+        if not self._command_fresh():
+            problems.append('no valid motor command within the command timeout')
+        if self.p['heartbeat_timeout'] > 0 and not self._heartbeat_fresh():
+            problems.append('no safety heartbeat within the heartbeat timeout')
+        thr = self.p['brake_on_index_below']
+        if thr > 0 and not (self.last_index >= thr):
+            problems.append(f'S_index {self.last_index:.4g} below {thr}')
+        if problems:
+            response.success = False
+            response.message = 'driver brake kept: ' + '; '.join(problems)
+        else:
+            cleared = self.brake.clear_local()
+            self._publish_brake()
+            response.success = True
+            response.message = ('driver watchdog latches cleared' + (f": {', '.join(cleared)}" if cleared else '')
+                                + ('; still braked by the supervisor e-stop' if self.brake.engaged else ''))
+            self.get_logger().warning(response.message)
+        return response
+
+    # ---- safety ------------------------------------------------------------
+    def _engage(self, reason, value):
+        was_stopped = self.brake.stopped
+        self.brake.engage(reason, value, self._t_seconds())
+        if not was_stopped:
+            self.stats.mark('brake_wall_ns', time.time_ns())
+            self.get_logger().error(f'BRAKE engaged: {reason} (value {value:.6g}) at t={self._t_seconds():.4f} s')
+            self._publish_brake()
+
+    def _release_startup(self, reason):
+        if reason in self.brake.reasons:
+            self.brake.clear(reason)
+            self._publish_brake()
+
+    def _publish_brake(self):
+        self.pub_brake.publish(Bool(data=self.brake.stopped))
+
+    def _command_fresh(self):
+        return self.have_command and (self.step_index - self.last_cmd_step) <= self.p['command_timeout_periods']
+
+    def _heartbeat_fresh(self):
+        return self.last_heartbeat_wall is not None and \
+            (time.monotonic() - self.last_heartbeat_wall) <= self.p['heartbeat_timeout']
+
+    def _watchdogs(self):
+        # Until the first command and heartbeat arrive the drums are simply held
+        # (not a fault); the watchdogs proper start after that.
+        if not self.have_command:
+            self.brake.engage('awaiting_first_command', 0.0, self._t_seconds())
+        if self.p['heartbeat_timeout'] > 0 and self.last_heartbeat_wall is None:
+            self.brake.engage('awaiting_first_heartbeat', 0.0, self._t_seconds())
+        if self.have_command and not self._command_fresh():
+            self._engage('command_timeout', (self.step_index - self.last_cmd_step) * self.dt)
+        if self.p['heartbeat_timeout'] > 0 and self.last_heartbeat_wall is not None and not self.lockstep \
+                and not self._heartbeat_fresh():
+            age = math.inf if self.last_heartbeat_wall is None else time.monotonic() - self.last_heartbeat_wall
+            self._engage('heartbeat_timeout', age)
+
+    def _t_seconds(self):
+        return (self.t_ns - self.t0_ns) * 1e-9
+
+    # ---- the loop ----------------------------------------------------------
+    def publish_sensors(self):
+        t = self._t_seconds()
+        st = self.plant.state
+        stamp = rc.ns_to_stamp(self.t_ns, JointState().header.stamp)
+        if self.pub_clock is not None:
+            self.pub_clock.publish(Clock(clock=stamp))
+        # the tracker is published first: it refers to an earlier instant
+        self.sensors.tracker.push(t, st.P)
+        for t_meas, P_meas in self.sensors.tracker.pop_due(t):
+            m = PointStamped()
+            m.header.frame_id = rc.BASE_FRAME
+            rc.ns_to_stamp(self.t0_ns + int(round(t_meas * 1e9)), m.header.stamp)
+            m.point.x, m.point.y, m.point.z = (float(v) for v in P_meas)
+            self.pub_opt.publish(m)
+        if self.step_index % self.tension_every == 0:
+            ten = JointState()
+            ten.header.stamp = stamp
+            ten.name = list(rc.CABLE_NAMES)
+            ten.effort = [float(v) for v in self.sensors.load_cells.sample(t, self.plant.tensions)]
+            self.pub_ten.publish(ten)
+        theta_q, omega_est = self.sensors.encoders.sample(t, st.theta)
+        enc = JointState()
+        enc.header.stamp = stamp
+        enc.name = list(rc.MOTOR_NAMES)
+        enc.position = [float(v) for v in theta_q]
+        enc.velocity = [float(v) for v in omega_est]
+        enc.effort = [float(v) for v in self.plant.applied_torque]
+        self.pub_enc.publish(enc)
+        tru = PointStamped()
+        tru.header.stamp = stamp
+        tru.header.frame_id = rc.BASE_FRAME
+        tru.point.x, tru.point.y, tru.point.z = (float(v) for v in st.P)
+        self.pub_true.publish(tru)
+        self.sample_stamp_ns = self.t_ns
+
+    def advance(self):
+        """Apply the current command (or the brake) for one control period."""
+        self._watchdogs()
+        t = self._t_seconds()
+        force = self.patient.force(t, self.plant.state.P, self.plant.state.V) + self.external_patient_force
+        if self.brake.engaged:
+            self.plant.step(self.dt, self.plant.applied_torque, None, brake=True, external_force=force)
+        else:
+            self.plant.step(self.dt, self.cmd_torque, self.cmd_velocity, brake=False, external_force=force)
+            if self.cmd_stamp_ns >= 0 and not self.sim:
+                self.stats.add('sensor_to_applied_ms', (time.time_ns() - self.cmd_stamp_ns) * 1e-6)
+        self.step_index += 1
+        if self.sim:
+            self.t_ns += self.dt_ns
+        if self.step_index % self.diag_every == 0:
+            self.publish_diagnostics()
+        if self.p['duration'] > 0 and self._t_seconds() >= self.p['duration'] - 1e-12:
+            self.finished = True
+
+    def spin(self, executor, should_stop):
+        if self.lockstep:
+            self._spin_lockstep(executor, should_stop)
+        elif self.sim:
+            self._spin_free_sim(executor, should_stop)
+        else:
+            self._spin_wall(executor, should_stop)
+
+    def _spin_wall(self, executor, should_stop):
+        loop = rc.RateLoop(self.dt)
+        last = None
+        while not should_stop() and not self.finished:
+            # serve callbacks until just before the deadline, then step
+            while True:
+                remaining = loop.next - time.perf_counter()
+                if remaining <= loop.spin_margin:
+                    break
+                executor.spin_once(timeout_sec=max(0.0, remaining - loop.spin_margin))
+            late = loop.wait()
+            now = time.perf_counter()
+            if last is not None:
+                self.stats.add('period_ms', (now - last) * 1e3)
+            self.stats.add('wake_late_ms', late * 1e3)
+            last = now
+            self.t_ns = self.get_clock().now().nanoseconds
+            self.advance()
+            self.publish_sensors()
+        self.stats.counters['missed_deadlines'] = loop.missed
+
+    def _spin_free_sim(self, executor, should_stop):
+        factor = self.p['realtime_factor']
+        start = time.perf_counter()
+        self.publish_sensors()
+        while not should_stop() and not self.finished:
+            executor.spin_once(timeout_sec=0.0)
+            if factor > 0:
+                target = start + self._t_seconds() / factor
+                while time.perf_counter() < target:
+                    executor.spin_once(timeout_sec=max(0.0, target - time.perf_counter()))
+            self.advance()
+            self.publish_sensors()
+
+    def _spin_lockstep(self, executor, should_stop):
+        if self.p['wait_for_peers']:
+            self.get_logger().info('lockstep: waiting for controller and supervisor')
+            while not should_stop() and not self._peers_connected():
+                executor.spin_once(timeout_sec=0.05)
+        start = time.perf_counter()
+        self.publish_sensors()
+        timeout = self.p['lockstep_wait_timeout']
+        need_heartbeat = self.p['heartbeat_timeout'] > 0
+        while not should_stop() and not self.finished:
+            deadline = time.monotonic() + timeout
+            # wait for the command computed from this sample and its heartbeat
+            while not should_stop():
+                cmd_ok = self.cmd_stamp_ns >= self.sample_stamp_ns
+                hb_ok = (not need_heartbeat) or self.heartbeat_count > self.step_index
+                if cmd_ok and hb_ok:
+                    break
+                if time.monotonic() > deadline:
+                    # a silent peer in lockstep is a stop, not a slow-down
+                    if not cmd_ok:
+                        self._engage('command_timeout', timeout)
+                    if not hb_ok:
+                        self._engage('heartbeat_timeout', timeout)
+                    break
+                executor.spin_once(timeout_sec=0.01)
+            # pick up an e-stop published together with the heartbeat
+            executor.spin_once(timeout_sec=0.0)
+            self.advance()
+            self.publish_sensors()
+        wall = time.perf_counter() - start
+        self.stats.counters['lockstep_realtime_factor'] = self._t_seconds() / wall if wall > 0 else 0.0
+
+    def _peers_connected(self):
+        return (self.pub_enc.get_subscription_count() >= 1
+                and (self.count_publishers(rc.MOTOR_COMMAND) + self.count_publishers(rc.TORQUE_COMMAND)) >= 1
+                and (self.p['heartbeat_timeout'] <= 0 or self.count_publishers(rc.SAFETY_INDEX) >= 1))
+
+    # ---- reporting ---------------------------------------------------------
+    def publish_diagnostics(self):
+        st = DiagnosticStatus()
+        st.name = 'cdlr_driver'
+        st.hardware_id = 'cdlr_sim_plant'
+        st.level = DiagnosticStatus.ERROR if self.brake.engaged else DiagnosticStatus.OK
+        st.message = ('braked: ' + self.brake.describe()) if self.brake.engaged else 'running'
+        values = {
+            'brake': str(self.brake.engaged).lower(),
+            'brake_reasons': self.brake.describe(),
+            'sim_time': f'{self._t_seconds():.6f}',
+            'steps': str(self.step_index),
+            'command_age_periods': str(self.step_index - self.last_cmd_step),
+            'last_s_index': f'{self.last_index:.6g}',
+        }
+        values.update({f'rejected_{k}': str(v) for k, v in self.rejected.items()})
+        values.update(self.stats.summary_strings())
+        st.values = [KeyValue(key=k, value=v) for k, v in values.items()]
+        arr = DiagnosticArray()
+        arr.header.stamp = self.get_clock().now().to_msg() if not self.sim else \
+            rc.ns_to_stamp(self.t_ns, arr.header.stamp)
+        arr.status = [st]
+        self.pub_diag.publish(arr)
+
+    def close(self):
+        path = self.p['stats_file']
+        if path:
+            report = self.stats.report()
+            report.update({'steps': self.step_index, 'sim_time': self._t_seconds(),
+                           'brake': self.brake.snapshot(), 'rejected': dict(self.rejected)})
+            with open(path, 'w', encoding='utf-8') as f:
+                json.dump(report, f, indent=1)
+
+
+def main(argv=None):
+    return rc.run_node('driver', DriverNode, argv)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

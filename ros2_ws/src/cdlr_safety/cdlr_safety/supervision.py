@@ -1,0 +1,155 @@
+"""The supervisor's rules, ROS-free: hard limits, the index rule, the stop latch, reset.
+
+The supervisor node is a thin shell that feeds sensor samples in and
+publishes what comes out; everything that decides a stop lives here so it can
+be unit-tested fast.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from cdlr_sim.config import RobotConfig
+
+
+@dataclass(frozen=True)
+class SupervisorLimits:
+    """Hard limits checked besides the index (any one latches a stop)."""
+    slack_threshold: float = 1.0          # N; below it a cable counts as slack
+    tracker_disagreement: float = 0.02    # m; |P_tracker - P_encoders|
+    tracker_timeout: float = 0.25         # s without a tracker sample (sensor time)
+    reset_min_safe_time: float = 1.0      # s the state must stay safe before a reset
+    workspace_margin: float = 0.0         # m; shrinks the workspace box
+
+    def validate(self) -> None:
+        for name in ('slack_threshold', 'tracker_disagreement', 'tracker_timeout',
+                     'reset_min_safe_time', 'workspace_margin'):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise ValueError(f"parameter '{name}' = {v!r}: must be a finite number >= 0")
+
+
+@dataclass
+class StopRecord:
+    condition: str
+    value: float
+    time: float
+    detail: str = ''
+
+    def as_text(self) -> str:
+        return f'{self.condition} (value {self.value:.6g} at t={self.time:.4f} s){": " + self.detail if self.detail else ""}'
+
+
+@dataclass
+class Verdict:
+    """What one sample says: the index, the factors and any violations."""
+    index: float
+    evaluation: object
+    violations: list = field(default_factory=list)    # [(condition, value, detail)]
+
+    @property
+    def safe(self) -> bool:
+        return not self.violations
+
+
+class SafetySupervisor:
+    """Latches a stop on S_index < S* or any hard-limit violation; resets only when safe long enough."""
+
+    def __init__(self, config: RobotConfig, evaluator, limits: SupervisorLimits | None = None):
+        self.config = config
+        self.evaluator = evaluator
+        self.limits = limits or SupervisorLimits()
+        self.limits.validate()
+        m = self.limits.workspace_margin
+        self.box_lo = np.array([config.workspace_x[0], config.workspace_y[0], config.workspace_z[0]]) + m
+        self.box_hi = np.array([config.workspace_x[1], config.workspace_y[1], config.workspace_z[1]]) - m
+        self.stop: StopRecord | None = None
+        self.safe_since: float | None = None
+        self.last_verdict: Verdict | None = None
+        self.last_time = 0.0
+        self.stale_streams: set[str] = set()
+
+    @property
+    def latched(self) -> bool:
+        return self.stop is not None
+
+    def evaluate(self, t: float, P, speed: float, tensions, tracker_P=None, tracker_time=None) -> Verdict:
+        """Check one synchronised sample (sensor time t); latch a stop on any violation."""
+        P = np.asarray(P, dtype=float)
+        T = np.asarray(tensions, dtype=float)
+        violations = []
+        if not (np.all(np.isfinite(P)) and np.all(np.isfinite(T)) and math.isfinite(speed)):
+            ev = None
+            index = 0.0
+            violations.append(('non_finite_input', math.nan, 'NaN or infinite sensor value'))
+        else:
+            ev = self.evaluator.evaluate(P, T, speed)
+            index = float(ev.index)
+            if not index >= self.config.estop_threshold:
+                reason = getattr(ev, 'reason', '') or ''
+                violations.append(('index_below_threshold', index, str(reason)))
+            t_max = float(T.max())
+            if t_max > self.config.tension_max:
+                violations.append(('over_tension', t_max, f'cable_{int(T.argmax()) + 1}'))
+            t_min = float(T.min())
+            if t_min < self.limits.slack_threshold:
+                violations.append(('slack_cable', t_min, f'cable_{int(T.argmin()) + 1}'))
+            if speed > self.config.v_max:
+                violations.append(('over_speed', speed, ''))
+            if np.any(P < self.box_lo) or np.any(P > self.box_hi):
+                violations.append(('outside_workspace', float(np.max(np.maximum(self.box_lo - P, P - self.box_hi))),
+                                   f'P = {np.round(P, 4).tolist()}'))
+        if tracker_P is not None and np.all(np.isfinite(P)):
+            gap = float(np.linalg.norm(np.asarray(tracker_P, dtype=float) - P))
+            if not gap <= self.limits.tracker_disagreement:
+                violations.append(('tracker_disagreement', gap, 'optical tracker vs encoder kinematics'))
+        if tracker_time is not None and self.limits.tracker_timeout > 0:
+            age = t - tracker_time
+            if age > self.limits.tracker_timeout:
+                violations.append(('stale_optical_position', age, 'no tracker sample'))
+        for stream in sorted(self.stale_streams):
+            violations.append((f'stale_{stream}', math.nan, 'sensor stream silent'))
+        verdict = Verdict(index=index if math.isfinite(index) else 0.0, evaluation=ev, violations=violations)
+        self._latch(t, verdict)
+        self.last_verdict = verdict
+        self.last_time = t
+        return verdict
+
+    def report_stale(self, stream: str, age: float, t: float | None = None) -> None:
+        """A sensor stream went silent (checked by the node's wall-clock watchdog)."""
+        self.stale_streams.add(stream)
+        if self.stop is None:
+            self.stop = StopRecord(f'stale_{stream}', age, self.last_time if t is None else t,
+                                   'sensor stream silent')
+        self.safe_since = None
+
+    def report_fresh(self, stream: str) -> None:
+        self.stale_streams.discard(stream)
+
+    def _latch(self, t: float, verdict: Verdict) -> None:
+        if verdict.safe:
+            if self.safe_since is None:
+                self.safe_since = t
+        else:
+            self.safe_since = None
+            if self.stop is None:
+                cond, value, detail = verdict.violations[0]
+                self.stop = StopRecord(cond, value, t, detail)
+
+    def request_reset(self) -> tuple[bool, str]:
+        """Clear the latch only if the state is safe now and has been for the minimum time."""
+        if self.stop is None:
+            return True, 'no stop latched'
+        v = self.last_verdict
+        if v is None or not v.safe or self.stale_streams:
+            now = ', '.join(c for c, _, _ in v.violations) if v is not None and v.violations else 'no sample'
+            return False, f'refused: still unsafe ({now}); latched stop: {self.stop.as_text()}'
+        safe_for = self.last_time - self.safe_since if self.safe_since is not None else 0.0
+        if safe_for < self.limits.reset_min_safe_time:
+            return False, (f'refused: safe for {safe_for:.3f} s only, {self.limits.reset_min_safe_time:.3f} s '
+                           f'required; latched stop: {self.stop.as_text()}')
+        cleared = self.stop.as_text()
+        self.stop = None
+        return True, f'stop cleared ({cleared}); S_index {v.index:.4g}'

@@ -1,0 +1,218 @@
+"""Independent safety supervisor: `ros2 run cdlr_safety supervisor`.
+
+Computes S_index from the sensor topics alone (encoder kinematics for P and
+its speed, measured cable tensions for the factors), never from the
+controller's beliefs; publishes it on every sample (the driver's heartbeat),
+publishes every factor on diagnostics, and latches /cdlr/estop (reliable,
+transient-local) when S_index < S* or a hard limit is crossed. The reset
+service refuses while the state is unsafe.
+"""
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PointStamped
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool, Float64
+from std_srvs.srv import Trigger
+
+from cdlr_sim import ros_common as rc
+from cdlr_sim.config import ConfigError, load_config
+from cdlr_sim.kinematics import EncoderPoseEstimator, Kinematics, KinematicsError
+
+from .index import SafetyEvaluator
+from .supervision import SafetySupervisor, SupervisorLimits
+
+FACTORS = ('index', 's_struc', 'f_v', 'phi_TP', 'phi_T', 'phi_KP', 'phi_K', 'phi_Pv', 'phi_Ph',
+           't_min_p', 't_max_p', 'sigma_min', 'sigma_max')
+
+PARAMS = [
+    rc.Param('robot_config', '', 'robot YAML file (empty: the packaged default)'),
+    rc.Param('initial_position', [0.25, 0.84, 0.38], 'start pose of P (m): first guess of the encoder kinematics'),
+    rc.Param('sync_mode', 'exact', 'exact: pair encoders and tensions with equal stamps; latest: use latest tensions',
+             choices=('exact', 'latest')),
+    rc.Param('sensor_timeout', 0.1, 'stop when encoders or tensions are silent this long (wall s)', lo=0.001, hi=60.0),
+    rc.Param('slack_threshold', 1.0, 'a measured tension below this is a slack cable (N)', lo=0.0, hi=1000.0),
+    rc.Param('tracker_disagreement', 0.02, 'stop when tracker and encoder positions differ by more (m)',
+             lo=0.0, hi=10.0),
+    rc.Param('tracker_timeout', 0.25, 'stop when no tracker sample for this long (sensor s); 0 disables',
+             lo=0.0, hi=60.0),
+    rc.Param('reset_min_safe_time', 1.0, 'the state must be safe this long before a reset is accepted (s)',
+             lo=0.0, hi=600.0),
+    rc.Param('estop_republish_period', 1.0, 'republish the e-stop state this often (s)', lo=0.01, hi=60.0),
+    rc.Param('diagnostics_rate', 20.0, 'diagnostics rate (Hz)', lo=0.1, hi=1000.0),
+]
+
+
+class SupervisorNode(Node):
+    def __init__(self):
+        super().__init__('cdlr_safety_supervisor')
+        p = rc.declare_parameters(self, PARAMS)
+        rc.install_parameter_guard(self, PARAMS)
+        self.p = p
+        try:
+            self.config = load_config(p['robot_config'] or None)
+        except ConfigError as exc:
+            raise rc.ParameterError(f"parameter 'robot_config': {exc}") from None
+        # encoders read zero at the homing pose (cdlr_sim.kinematics.default_home), as in the driver
+        self.pose = EncoderPoseEstimator(Kinematics(self.config), np.asarray(p['initial_position'], dtype=float))
+        limits = SupervisorLimits(slack_threshold=p['slack_threshold'],
+                                  tracker_disagreement=p['tracker_disagreement'],
+                                  tracker_timeout=p['tracker_timeout'],
+                                  reset_min_safe_time=p['reset_min_safe_time'])
+        t0 = time.perf_counter()
+        self.evaluator = SafetyEvaluator(self.config)
+        self.get_logger().info(f'workspace constants ready in {time.perf_counter() - t0:.2f} s')
+        self.rules = SafetySupervisor(self.config, self.evaluator, limits)
+        self.tracker_P = None
+        self.tracker_time = None
+        self.rejected = {'encoders': 0, 'tensions': 0, 'optical_position': 0}
+        self.last_rx = {'encoders': None, 'tensions': None}
+        self.samples = 0
+        self.estop_published = None
+        self.last_estop_pub = 0.0
+
+        q = rc.CONTROL_QOS
+        self.pub_index = self.create_publisher(Float64, rc.SAFETY_INDEX, q)
+        self.pub_diag = self.create_publisher(DiagnosticArray, rc.SAFETY_DIAGNOSTICS, rc.STATUS_QOS)
+        self.pub_estop = self.create_publisher(Bool, rc.ESTOP, rc.LATCHED_QOS)
+        self.sync = rc.StampSync(self.on_sample, exact=p['sync_mode'] == 'exact')
+        self.create_subscription(JointState, rc.ENCODERS, self.on_encoders, q)
+        self.create_subscription(JointState, rc.TENSIONS, self.on_tensions, q)
+        self.create_subscription(PointStamped, rc.OPTICAL_POSITION, self.on_tracker, q)
+        self.create_service(Trigger, rc.SAFETY_RESET, self.on_reset)
+        self.driver_reset = self.create_client(Trigger, rc.DRIVER_RESET)
+        self.create_timer(0.02, self.watchdog)
+        self.diag_period = 1.0 / p['diagnostics_rate']
+        self.last_diag = 0.0
+        self.publish_estop(force=True)
+        self.get_logger().info(f'supervisor ready: S* = {self.config.estop_threshold}, '
+                               f'T^min_max = {self.evaluator.constants.t_min_max:.2f} N, '
+                               f'sigma^min_max = {self.evaluator.constants.sigma_min_max:.4g} N/m')
+
+    # ---- inputs ------------------------------------------------------------
+    def on_encoders(self, msg: JointState):
+        if list(msg.name) != list(rc.MOTOR_NAMES) or len(msg.position) != 4 or len(msg.velocity) != 4:
+            self.rejected['encoders'] += 1
+            return
+        self.last_rx['encoders'] = time.monotonic()
+        self.rules.report_fresh('encoders')
+        self.sync.push_primary(msg)
+
+    def on_tensions(self, msg: JointState):
+        if list(msg.name) != list(rc.CABLE_NAMES) or len(msg.effort) != 4:
+            self.rejected['tensions'] += 1
+            return
+        self.last_rx['tensions'] = time.monotonic()
+        self.rules.report_fresh('tensions')
+        self.sync.push_secondary(msg)
+
+    def on_tracker(self, msg: PointStamped):
+        v = (msg.point.x, msg.point.y, msg.point.z)
+        if msg.header.frame_id != rc.BASE_FRAME or not rc.all_finite(v):
+            self.rejected['optical_position'] += 1
+            return
+        self.tracker_P = np.array(v)
+        self.tracker_time = rc.stamp_to_ns(msg.header.stamp) * 1e-9
+
+    def on_sample(self, enc: JointState, ten: JointState):
+        t = rc.stamp_to_ns(enc.header.stamp) * 1e-9
+        theta = np.array(enc.position)
+        omega = np.array(enc.velocity)
+        tensions = np.array(ten.effort)
+        if np.all(np.isfinite(theta)) and np.all(np.isfinite(omega)):
+            try:
+                P, V = self.pose.update(theta, omega)
+                speed = float(np.linalg.norm(V))
+            except KinematicsError:
+                P, speed = np.full(3, np.nan), math.nan
+        else:
+            P, speed = np.full(3, np.nan), math.nan
+        if self.tracker_time is None:
+            self.tracker_time = t          # the tracker timeout runs from the first sample
+        tracker_fresh = self.tracker_P is not None and (t - self.tracker_time) <= 0.05
+        verdict = self.rules.evaluate(t, P, speed, tensions,
+                                      tracker_P=self.tracker_P if tracker_fresh else None,
+                                      tracker_time=self.tracker_time if self.p['tracker_timeout'] > 0 else None)
+        self.samples += 1
+        # e-stop first: the driver also brakes on the heartbeat value itself
+        self.publish_estop()
+        self.pub_index.publish(Float64(data=verdict.index))
+        now = time.monotonic()
+        if now - self.last_diag >= self.diag_period:
+            self.last_diag = now
+            self.publish_diagnostics(t, verdict, P, speed)
+
+    # ---- outputs -----------------------------------------------------------
+    def publish_estop(self, force=False):
+        latched = self.rules.latched
+        now = time.monotonic()
+        if force or latched != self.estop_published or now - self.last_estop_pub > self.p['estop_republish_period']:
+            if latched and self.estop_published is not True:
+                self.get_logger().error(f'E-STOP latched: {self.rules.stop.as_text()}')
+            self.pub_estop.publish(Bool(data=latched))
+            self.estop_published = latched
+            self.last_estop_pub = now
+
+    def publish_diagnostics(self, t, verdict, P, speed):
+        st = DiagnosticStatus()
+        st.name = 'cdlr_safety'
+        st.hardware_id = 'cdlr'
+        st.level = DiagnosticStatus.ERROR if self.rules.latched else (
+            DiagnosticStatus.OK if verdict.safe else DiagnosticStatus.WARN)
+        st.message = ('E-STOP: ' + self.rules.stop.as_text()) if self.rules.latched else (
+            'safe' if verdict.safe else 'unsafe: ' + ', '.join(c for c, _, _ in verdict.violations))
+        kv = {'time': f'{t:.6f}', 'estop': str(self.rules.latched).lower(),
+              'stop_condition': self.rules.stop.condition if self.rules.stop else '',
+              'stop_value': f'{self.rules.stop.value:.6g}' if self.rules.stop else '',
+              'stop_time': f'{self.rules.stop.time:.6f}' if self.rules.stop else '',
+              'stop_detail': self.rules.stop.detail if self.rules.stop else '',
+              'violations': ';'.join(f'{c}={v:.6g}' for c, v, _ in verdict.violations),
+              'position': ','.join(f'{x:.5f}' for x in P), 'speed': f'{speed:.5f}',
+              'samples': str(self.samples)}
+        ev = verdict.evaluation
+        if ev is not None:
+            for name in FACTORS:
+                kv[name] = f'{float(getattr(ev, name)):.6g}'
+            kv['reason'] = str(getattr(ev, 'reason', ''))
+        kv.update({f'rejected_{k}': str(v) for k, v in self.rejected.items()})
+        st.values = [KeyValue(key=k, value=v) for k, v in kv.items()]
+        arr = DiagnosticArray()
+        rc.ns_to_stamp(int(t * 1e9), arr.header.stamp)
+        arr.status = [st]
+        self.pub_diag.publish(arr)
+
+    # ---- watchdog and reset ------------------------------------------------
+    def watchdog(self):
+        now = time.monotonic()
+        for stream, last in self.last_rx.items():
+            if last is not None and now - last > self.p['sensor_timeout']:
+                if stream not in self.rules.stale_streams:
+                    self.rules.report_stale(stream, now - last)
+                    self.publish_estop()
+
+    def on_reset(self, request, response):
+        ok, message = self.rules.request_reset()
+        response.success = ok
+        response.message = message
+        if ok:
+            self.publish_estop(force=True)
+            if self.driver_reset.service_is_ready():
+                # the driver refuses on its own if its watchdogs still see a problem
+                self.driver_reset.call_async(Trigger.Request())
+            self.get_logger().warning(f'reset: {message}')
+        else:
+            self.get_logger().info(f'reset {message}')
+        return response
+
+
+def main(argv=None):
+    return rc.run_node('supervisor', SupervisorNode, argv)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

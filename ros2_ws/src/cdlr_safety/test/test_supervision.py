@@ -1,0 +1,105 @@
+"""The supervisor's stop rules (ROS-free): latch, reasons, hard limits, reset refusal."""
+import math
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from cdlr_safety.supervision import SafetySupervisor, SupervisorLimits
+from cdlr_sim.config import default_config
+
+SAFE_P = np.array([0.25, 0.84, 0.45])
+SAFE_T = np.array([60.0, 60.0, 60.0, 60.0])
+
+
+class ScriptedEvaluator:
+    """Returns the index it is told to, so the latch logic is tested on its own."""
+
+    def __init__(self):
+        self.index = 0.1
+
+    def evaluate(self, P, T, speed):
+        return SimpleNamespace(index=self.index, reason='' if self.index > 0 else 'infeasible')
+
+
+@pytest.fixture
+def sup():
+    return SafetySupervisor(default_config(), ScriptedEvaluator(),
+                            SupervisorLimits(reset_min_safe_time=0.5, tracker_timeout=0.0))
+
+
+def test_safe_sample_does_not_latch(sup):
+    v = sup.evaluate(0.0, SAFE_P, 0.05, SAFE_T)
+    assert v.safe and not sup.latched
+    assert v.index == pytest.approx(0.1)
+
+
+def test_index_below_threshold_latches_with_reason(sup):
+    sup.evaluator.index = 0.005
+    sup.evaluate(1.25, SAFE_P, 0.0, SAFE_T)
+    assert sup.latched
+    assert sup.stop.condition == 'index_below_threshold'
+    assert sup.stop.value == pytest.approx(0.005)
+    assert sup.stop.time == pytest.approx(1.25)
+    # the latch holds even when the index recovers
+    sup.evaluator.index = 0.1
+    sup.evaluate(1.3, SAFE_P, 0.0, SAFE_T)
+    assert sup.latched and sup.stop.condition == 'index_below_threshold'
+
+
+@pytest.mark.parametrize('P,speed,T,condition', [
+    (SAFE_P, 0.0, [600.0, 60, 60, 60], 'over_tension'),
+    (SAFE_P, 0.0, [0.2, 60, 60, 60], 'slack_cable'),
+    (SAFE_P, 0.9, SAFE_T, 'over_speed'),
+    ([0.25, 0.84, 0.78], 0.0, SAFE_T, 'outside_workspace'),
+    ([math.nan, 0.84, 0.4], 0.0, SAFE_T, 'non_finite_input'),
+    (SAFE_P, 0.0, [60, math.inf, 60, 60], 'non_finite_input'),
+])
+def test_hard_limits(sup, P, speed, T, condition):
+    v = sup.evaluate(0.0, P, speed, T)
+    assert not v.safe
+    assert sup.stop.condition == condition
+    assert v.index >= 0.0
+
+
+def test_tracker_disagreement_and_staleness():
+    sup = SafetySupervisor(default_config(), ScriptedEvaluator(),
+                           SupervisorLimits(tracker_disagreement=0.01, tracker_timeout=0.2))
+    assert sup.evaluate(0.0, SAFE_P, 0.0, SAFE_T, tracker_P=SAFE_P + 0.005, tracker_time=0.0).safe
+    v = sup.evaluate(0.01, SAFE_P, 0.0, SAFE_T, tracker_P=SAFE_P + [0.0, 0.02, 0.0], tracker_time=0.0)
+    assert sup.stop.condition == 'tracker_disagreement'
+    assert v.violations[0][1] == pytest.approx(0.02)
+    sup2 = SafetySupervisor(default_config(), ScriptedEvaluator(), SupervisorLimits(tracker_timeout=0.2))
+    sup2.evaluate(0.5, SAFE_P, 0.0, SAFE_T, tracker_time=0.0)
+    assert sup2.stop.condition == 'stale_optical_position'
+
+
+def test_reset_refused_while_unsafe_and_until_safe_long_enough(sup):
+    sup.evaluator.index = 0.0
+    sup.evaluate(0.0, SAFE_P, 0.0, SAFE_T)
+    ok, msg = sup.request_reset()
+    assert not ok and 'still unsafe' in msg and 'index_below_threshold' in msg
+    sup.evaluator.index = 0.2
+    sup.evaluate(1.0, SAFE_P, 0.0, SAFE_T)
+    ok, msg = sup.request_reset()
+    assert not ok and 'required' in msg          # safe for 0 s < 0.5 s
+    sup.evaluate(1.6, SAFE_P, 0.0, SAFE_T)
+    ok, msg = sup.request_reset()
+    assert ok and not sup.latched
+
+
+def test_stale_stream_latches_and_blocks_reset(sup):
+    sup.evaluate(0.0, SAFE_P, 0.0, SAFE_T)
+    sup.report_stale('tensions', 0.3)
+    assert sup.latched and sup.stop.condition == 'stale_tensions'
+    sup.evaluate(5.0, SAFE_P, 0.0, SAFE_T)
+    assert not sup.request_reset()[0]
+    sup.report_fresh('tensions')
+    sup.evaluate(5.1, SAFE_P, 0.0, SAFE_T)
+    sup.evaluate(6.0, SAFE_P, 0.0, SAFE_T)
+    assert sup.request_reset()[0]
+
+
+def test_invalid_limits_name_the_parameter():
+    with pytest.raises(ValueError, match="'slack_threshold'"):
+        SafetySupervisor(default_config(), ScriptedEvaluator(), SupervisorLimits(slack_threshold=-1.0))

@@ -1,0 +1,16 @@
+#!/usr/bin/env bash
+# The main job: set up (idempotent), build, and run a training session through
+# the real node graph (simulated driver, FSMVA controller, safety supervisor)
+# over DDS. Default: experiment E1 (flexion-extension) with variable
+# admittance under the 10 N patient force, in lockstep simulated time; prints
+# tracking RMSE, mean error, the S_index range and any stop.
+# Usage: bash scripts/run_session.sh [SESSION_YAML] [graph options...]
+set -euo pipefail
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+bash "$ROOT/scripts/bootstrap.sh"
+# shellcheck disable=SC1091
+. "$ROOT/scripts/env.sh"
+export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
+session="${1:-$ROOT/ros2_ws/src/cdlr_sim/config/e1_variable.yaml}"
+[ $# -gt 0 ] && shift
+exec "$ROOT/ros2_ws/install/cdlr_sim/lib/cdlr_sim/graph" "$session" "$@"
