@@ -20,6 +20,7 @@ from dataclasses import replace
 
 import numpy as np
 import rclpy
+import yaml
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PointStamped, WrenchStamped
 from rclpy.node import Node
@@ -61,9 +62,12 @@ PARAMS = [
     rc.Param('lockstep_wait_timeout', 0.5, 'lockstep: wall seconds to wait for a command before stepping without',
              lo=0.001, hi=600.0),
     rc.Param('wait_for_peers', True, 'lockstep: start stepping only once controller and supervisor are connected'),
+    rc.Param('min_sensor_subscribers', 2, 'lockstep: start once this many nodes subscribe to encoders and tensions '
+             '(controller + supervisor, plus any recorder or monitor)', lo=0, hi=100),
     rc.Param('patient_type', 'none', 'built-in simulated patient force model', choices=('none', 'constant', 'scripted')),
     rc.Param('patient_force', [0.0, 0.0, -10.0], 'constant patient force at P (N)'),
     rc.Param('patient_start_time', 0.0, 'time the built-in patient force starts (s)', lo=0.0, hi=1e6),
+    rc.Param('patient_segments', '', "scripted patient: YAML list of [t_start, t_end, [fx, fy, fz]] (N)"),
     rc.Param('duration', 0.0, 'stop after this much simulated time (s); 0 = run until SIGINT', lo=0.0, hi=1e7),
     rc.Param('stats_file', '', 'write timing statistics (JSON) here at shutdown'),
     rc.Param('diagnostics_rate', 10.0, 'driver diagnostics rate (Hz)', lo=0.1, hi=100.0),
@@ -99,8 +103,7 @@ class DriverNode(Node):
         if not p['sensor_noise']:
             sensor_cfg = ideal_sensor_config(sensor_cfg)
         self.sensors = SensorSuite(self.config, seed=p['seed'], sensors=sensor_cfg)
-        self.patient = make_patient({'type': p['patient_type'], 'force': p['patient_force'],
-                                     'start_time': p['patient_start_time']})
+        self.patient = self._make_patient(p)
         self.external_patient_force = np.zeros(3)
 
         # Command state: feed-forward torque, optional velocity reference.
@@ -141,6 +144,22 @@ class DriverNode(Node):
             f"driver ready: {p['clock_mode']} clock{' lockstep' if self.lockstep else ''}, "
             f"{p['control_rate']:.0f} Hz, substep {p['substep'] * 1e3:.2f} ms, tracker {tracker_rate:.0f} Hz, "
             f"elastic group {self.config.elastic_group_name}, start {P0.tolist()}")
+
+    @staticmethod
+    def _make_patient(p):
+        spec = {'type': p['patient_type'], 'start_time': p['patient_start_time']}
+        if p['patient_type'] == 'constant':
+            spec['force'] = p['patient_force']
+        elif p['patient_type'] == 'scripted':
+            try:
+                spec['segments'] = yaml.safe_load(p['patient_segments']) or []
+            except yaml.YAMLError as exc:
+                raise rc.ParameterError(f"parameter 'patient_segments': not valid YAML: {exc}") from None
+        try:
+            return make_patient(spec)
+        except ValueError as exc:
+            name = 'patient_segments' if p['patient_type'] == 'scripted' else 'patient_force'
+            raise rc.ParameterError(f"parameter '{name}': {exc}") from None
 
     def _check_start_pose(self, P0):
         lo = np.array([self.config.workspace_x[0], self.config.workspace_y[0], self.config.workspace_z[0]])
@@ -405,7 +424,9 @@ class DriverNode(Node):
         self.stats.counters['lockstep_realtime_factor'] = self._t_seconds() / wall if wall > 0 else 0.0
 
     def _peers_connected(self):
-        return (self.pub_enc.get_subscription_count() >= 1
+        n = self.p['min_sensor_subscribers']
+        return (self.pub_enc.get_subscription_count() >= n and self.pub_ten.get_subscription_count() >= n
+                and self.pub_true.get_subscription_count() >= max(0, n - 2)
                 and (self.count_publishers(rc.MOTOR_COMMAND) + self.count_publishers(rc.TORQUE_COMMAND)) >= 1
                 and (self.p['heartbeat_timeout'] <= 0 or self.count_publishers(rc.SAFETY_INDEX) >= 1))
 

@@ -22,10 +22,11 @@ class SupervisorLimits:
     tracker_timeout: float = 0.25         # s without a tracker sample (sensor time)
     reset_min_safe_time: float = 1.0      # s the state must stay safe before a reset
     workspace_margin: float = 0.0         # m; shrinks the workspace box
+    reset_hysteresis: float = 1.5         # a reset needs S_index >= this x S* (not just >= S*)
 
     def validate(self) -> None:
         for name in ('slack_threshold', 'tracker_disagreement', 'tracker_timeout',
-                     'reset_min_safe_time', 'workspace_margin'):
+                     'reset_min_safe_time', 'workspace_margin', 'reset_hysteresis'):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise ValueError(f"parameter '{name}' = {v!r}: must be a finite number >= 0")
@@ -129,11 +130,13 @@ class SafetySupervisor:
         self.stale_streams.discard(stream)
 
     def _latch(self, t: float, verdict: Verdict) -> None:
-        if verdict.safe:
+        resettable = verdict.safe and verdict.index >= self.limits.reset_hysteresis * self.config.estop_threshold
+        if resettable:
             if self.safe_since is None:
                 self.safe_since = t
         else:
             self.safe_since = None
+        if not verdict.safe:
             if self.stop is None:
                 cond, value, detail = verdict.violations[0]
                 self.stop = StopRecord(cond, value, t, detail)
@@ -146,6 +149,10 @@ class SafetySupervisor:
         if v is None or not v.safe or self.stale_streams:
             now = ', '.join(c for c, _, _ in v.violations) if v is not None and v.violations else 'no sample'
             return False, f'refused: still unsafe ({now}); latched stop: {self.stop.as_text()}'
+        need = self.limits.reset_hysteresis * self.config.estop_threshold
+        if v.index < need:
+            return False, (f'refused: S_index {v.index:.4g} is below the reset level {need:.4g} '
+                           f'({self.limits.reset_hysteresis:g} x S*); latched stop: {self.stop.as_text()}')
         safe_for = self.last_time - self.safe_since if self.safe_since is not None else 0.0
         if safe_for < self.limits.reset_min_safe_time:
             return False, (f'refused: safe for {safe_for:.3f} s only, {self.limits.reset_min_safe_time:.3f} s '

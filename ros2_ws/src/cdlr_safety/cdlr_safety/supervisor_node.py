@@ -43,6 +43,7 @@ PARAMS = [
              lo=0.0, hi=60.0),
     rc.Param('reset_min_safe_time', 1.0, 'the state must be safe this long before a reset is accepted (s)',
              lo=0.0, hi=600.0),
+    rc.Param('reset_hysteresis', 1.5, 'a reset needs S_index >= this x S*', lo=1.0, hi=100.0),
     rc.Param('estop_republish_period', 1.0, 'republish the e-stop state this often (s)', lo=0.01, hi=60.0),
     rc.Param('diagnostics_rate', 20.0, 'diagnostics rate (Hz)', lo=0.1, hi=1000.0),
 ]
@@ -63,9 +64,10 @@ class SupervisorNode(Node):
         limits = SupervisorLimits(slack_threshold=p['slack_threshold'],
                                   tracker_disagreement=p['tracker_disagreement'],
                                   tracker_timeout=p['tracker_timeout'],
-                                  reset_min_safe_time=p['reset_min_safe_time'])
+                                  reset_min_safe_time=p['reset_min_safe_time'],
+                                  reset_hysteresis=p['reset_hysteresis'])
         t0 = time.perf_counter()
-        self.evaluator = SafetyEvaluator(self.config)
+        self.evaluator = SafetyEvaluator(self.config, slack_threshold=p['slack_threshold'])
         self.get_logger().info(f'workspace constants ready in {time.perf_counter() - t0:.2f} s')
         self.rules = SafetySupervisor(self.config, self.evaluator, limits)
         self.tracker_P = None

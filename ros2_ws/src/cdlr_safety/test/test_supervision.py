@@ -103,3 +103,18 @@ def test_stale_stream_latches_and_blocks_reset(sup):
 def test_invalid_limits_name_the_parameter():
     with pytest.raises(ValueError, match="'slack_threshold'"):
         SafetySupervisor(default_config(), ScriptedEvaluator(), SupervisorLimits(slack_threshold=-1.0))
+
+
+def test_reset_needs_margin_above_threshold(sup):
+    """Hysteresis: an index just above S* does not clear a stop."""
+    sup.evaluator.index = 0.005
+    sup.evaluate(0.0, SAFE_P, 0.0, SAFE_T)
+    sup.evaluator.index = 0.012            # above S* = 0.01, below 1.5 x S*
+    sup.evaluate(1.0, SAFE_P, 0.0, SAFE_T)
+    sup.evaluate(3.0, SAFE_P, 0.0, SAFE_T)
+    ok, msg = sup.request_reset()
+    assert not ok and 'reset level' in msg
+    sup.evaluator.index = 0.02
+    sup.evaluate(3.1, SAFE_P, 0.0, SAFE_T)
+    sup.evaluate(3.7, SAFE_P, 0.0, SAFE_T)
+    assert sup.request_reset()[0]

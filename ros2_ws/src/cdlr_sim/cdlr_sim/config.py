@@ -258,6 +258,8 @@ def config_from_dict(data: Mapping) -> RobotConfig:
     if not isinstance(weights_data, Mapping):
         raise ConfigError('safety.weights: expected a mapping')
     sensors_data = data.get('sensors', {}) or {}
+    if not isinstance(sensors_data, Mapping):
+        raise ConfigError('sensors: expected a mapping')
 
     groups_data = ela.get('groups', {})
     if not isinstance(groups_data, Mapping):
@@ -333,6 +335,12 @@ def config_from_dict(data: Mapping) -> RobotConfig:
     if np.any(cfg.pulleys[:, 2] <= cfg.workspace_z[1]):
         raise ConfigError(f'workspace.z = {list(cfg.workspace_z)}: the box must lie below every pulley '
                           f'(lowest pulley z = {cfg.pulleys[:, 2].min()})')
+    if np.any(cfg.pulleys[:, 2] <= cfg.scan_z[1]):
+        raise ConfigError(f'workspace.scan_z = {list(cfg.scan_z)}: the constants scan must lie below every '
+                          f'pulley (lowest pulley z = {cfg.pulleys[:, 2].min()})')
+    if np.any(cfg.pulleys[:, 2] < cfg.upper_surface_z):
+        raise ConfigError(f'workspace.upper_surface_z = {cfg.upper_surface_z}: must not be above a pulley '
+                          f'(lowest pulley z = {cfg.pulleys[:, 2].min()}); phi_Pv would be negative')
     return cfg
 
 

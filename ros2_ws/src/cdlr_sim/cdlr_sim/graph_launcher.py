@@ -105,6 +105,8 @@ class SessionMonitor:
         self.rc = rc
         rclpy.init(args=['--ros-args', '--disable-external-lib-logs'])
         self.node = rclpy.create_node('cdlr_session_monitor')
+        self.executor = rc.make_executor()
+        self.executor.add_node(self.node)
         self.truth, self.reference, self.commanded = {}, {}, {}
         self.index = []
         self.estop_events, self.brake_events = [], []
@@ -147,7 +149,7 @@ class SessionMonitor:
                 self.modes.append((t, kv['mode']))
             try:
                 self.admittance.append((t, float(kv.get('M_d_x', 'nan')), float(kv.get('B_d_x', 'nan')),
-                                        float(kv.get('K_d_x', 'nan'))))
+                                        float(kv.get('K_d_x', 'nan')), float(kv.get('S_index_used', 'nan'))))
             except ValueError:
                 pass
 
@@ -157,14 +159,27 @@ class SessionMonitor:
 
     def _spin(self):
         while not self._stop.is_set() and self.rclpy.ok():
-            self.rclpy.spin_once(self.node, timeout_sec=0.05)
+            self.executor.spin_once(timeout_sec=0.05)
 
     def close(self):
         self._stop.set()
         self._thread.join(timeout=2.0)
+        self.executor.shutdown()
         self.node.destroy_node()
         if self.rclpy.ok():
             self.rclpy.shutdown()
+
+    def save_series(self, path: str) -> None:
+        """The collected time series as a NumPy .npz (t in s, positions in m)."""
+        stamps = sorted(set(self.truth) & set(self.reference))
+        adm = np.array(self.admittance) if self.admittance else np.zeros((0, 5))
+        np.savez(path, t=np.array(stamps) * 1e-9,
+                 true_position=np.array([self.truth[s] for s in stamps]).reshape(-1, 3),
+                 reference=np.array([self.reference[s] for s in stamps]).reshape(-1, 3),
+                 commanded=np.array([self.commanded.get(s, (np.nan,) * 3) for s in stamps]).reshape(-1, 3),
+                 s_index=np.array(self.index), mode_t=np.array([t for t, _ in self.modes]),
+                 mode=np.array([m for _, m in self.modes]), admittance_t=adm[:, 0], M_d=adm[:, 1],
+                 B_d=adm[:, 2], K_d=adm[:, 3], S_used=adm[:, 4])
 
     def summary(self) -> dict:
         from .metrics import count_switches, error_stats
@@ -231,6 +246,7 @@ def run(argv=None) -> int:
     ap.add_argument('--set', action='append', default=[], metavar='NODE.PARAM=VALUE',
                     help="override a node parameter, e.g. --set cdlr_fsmva.admittance=small ('/**.x=1' for all)")
     ap.add_argument('--summary-json', help='write the summary as JSON here')
+    ap.add_argument('--series', metavar='FILE.npz', help='save the collected time series here (NumPy .npz)')
     ap.add_argument('--quiet', action='store_true', help="don't forward the nodes' log output")
     args = ap.parse_args(argv)
 
@@ -246,8 +262,12 @@ def run(argv=None) -> int:
             raise LaunchError(f"--set {item!r}: expected NODE.PARAM=VALUE")
         params.setdefault(node, {}).setdefault('ros__parameters', {})[name] = yaml.safe_load(raw)
     duration = float(graph['duration'])
+    driver_params = params.setdefault('cdlr_driver', {}).setdefault('ros__parameters', {})
     if duration > 0:
-        params.setdefault('cdlr_driver', {}).setdefault('ros__parameters', {})['duration'] = duration
+        driver_params['duration'] = duration
+    # lockstep starts once every sensor subscriber is connected: nodes, monitor, recorder
+    n_subs = sum(1 for n in graph['nodes'] if n in ('supervisor', 'controller')) + 1 + bool(graph['record'])
+    driver_params.setdefault('min_sensor_subscribers', n_subs)
 
     with tempfile.TemporaryDirectory(prefix='cdlr_graph_') as tmp:
         params_file = os.path.join(tmp, 'params.yaml')
@@ -287,6 +307,8 @@ def run(argv=None) -> int:
         finally:
             codes = stop_all(procs)
             summary = monitor.summary()
+            if args.series:
+                monitor.save_series(args.series)
             monitor.close()
         summary['exit_codes'] = codes
         print_summary(summary)

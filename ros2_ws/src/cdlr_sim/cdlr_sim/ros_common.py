@@ -192,6 +192,25 @@ def all_finite(values) -> bool:
     return all(math.isfinite(v) for v in values)
 
 
+def make_executor(context=None):
+    """The executor the nodes spin: rclpy's C++ EventsExecutor where available.
+
+    Measured here: a DDS ping-pong round trip between two Python processes
+    took ~0.12 ms with EventsExecutor and ~0.77 ms with SingleThreadedExecutor,
+    which decides how fast a lockstep run can go. CDLR_EXECUTOR=single forces
+    the classic executor.
+    """
+    import os
+    kind = os.environ.get('CDLR_EXECUTOR', 'events')
+    if kind == 'events':
+        try:
+            from rclpy.experimental import EventsExecutor
+            return EventsExecutor(context=context) if context is not None else EventsExecutor()
+        except ImportError:
+            pass
+    return rclpy.executors.SingleThreadedExecutor(context=context)
+
+
 def run_node(program: str, make_node: Callable[[], Any], argv: list[str] | None = None,
              executor_factory: Callable[[], Any] | None = None) -> int:
     """Standard main(): init, build the node, spin, shut down cleanly.
@@ -211,7 +230,7 @@ def run_node(program: str, make_node: Callable[[], Any], argv: list[str] | None 
     code = 0
     try:
         node = make_node()
-        executor = executor_factory() if executor_factory else rclpy.executors.SingleThreadedExecutor()
+        executor = executor_factory() if executor_factory else make_executor()
         executor.add_node(node)
         should_stop = lambda: stop['flag'] or not rclpy.ok()  # noqa: E731
         if hasattr(node, 'spin'):
@@ -222,7 +241,7 @@ def run_node(program: str, make_node: Callable[[], Any], argv: list[str] | None 
     except ParameterError as exc:
         print(f'{program}: {exc}', file=sys.stderr)
         code = 2
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
         pass
     finally:
         if node is not None:
