@@ -62,7 +62,8 @@ class FsmvaNode(Node):
         except ConfigError as exc:
             raise rc.ParameterError(f"parameter 'robot_config': {exc}") from None
         # declare every controller parameter with the library's default
-        defaults = FsmvaController(self.config).get_parameters()
+        probe = FsmvaController(self.config)
+        defaults = probe.get_parameters()
         self.defaults = defaults
         overrides = {}
         for name, default in defaults.items():
@@ -71,6 +72,13 @@ class FsmvaNode(Node):
                                                                read_only=name in STATIC)).value
             if value != _ros_value(default):
                 overrides[name] = self._from_ros(name, value)
+        for name, value in overrides.items():   # one by one, so the error names the parameter
+            if name in STATIC:
+                continue
+            try:
+                probe.set_parameters({name: value})
+            except ValueError as exc:
+                raise rc.ParameterError(f"parameter '{name}' = {value!r}: {exc}") from None
         try:
             self.ctrl = FsmvaController(self.config, overrides)
         except ValueError as exc:
@@ -80,6 +88,7 @@ class FsmvaNode(Node):
         self.dt = 1.0 / float(self.ctrl.get_parameters()['control_rate'])
         self.index = None
         self.index_count = 0
+        self.index_history = {}       # lockstep: sequence number -> S_index
         self.index_rx_t = None        # sensor time of the last sample when the index arrived
         self.tracker_buf = []
         self.pending = []             # samples waiting for their S_index (lockstep)
@@ -143,7 +152,8 @@ class FsmvaNode(Node):
             try:
                 self.ctrl.set_parameters(ctrl_changes)
             except ValueError as exc:
-                return SetParametersResult(successful=False, reason=f'parameter {exc}')
+                names = ', '.join(f"'{n}'" for n in ctrl_changes)
+                return SetParametersResult(successful=False, reason=f'parameter {names}: {exc}')
             self.get_logger().info(f'parameters changed: {ctrl_changes}')
         return SetParametersResult(successful=True)
 
@@ -174,6 +184,8 @@ class FsmvaNode(Node):
             self.index = 0.0          # an unreadable index is the most conservative one
         else:
             self.index = msg.data
+        if self.p['lockstep']:
+            self.index_history[self.index_count] = self.index
         self.index_count += 1
         self.index_rx_t = self.last_t
         self._drain()
@@ -211,9 +223,17 @@ class FsmvaNode(Node):
         t = rc.stamp_to_ns(enc.header.stamp) * 1e-9
         self.last_t = t
         tracker, self.tracker_buf = self.tracker_buf, []
-        age = None if self.index_rx_t is None else max(0.0, t - self.index_rx_t)
+        if self.p['lockstep'] and self.p['wait_for_index']:
+            # exactly the index of the previous sample, whatever else has arrived: deterministic
+            k = self.processed - 1
+            index = self.index_history.pop(k, None) if k >= 0 else None
+            self.index_history.pop(k - 1, None)
+            age = self.dt if index is not None else None
+        else:
+            index = self.index
+            age = None if self.index_rx_t is None else max(0.0, t - self.index_rx_t)
         cmd, status = self.ctrl.step(t, enc.position, enc.velocity, ten.effort, tracker=tracker or None,
-                                     s_index=self.index, s_index_age=age)
+                                     s_index=index, s_index_age=age)
         self.processed += 1
         out = JointState()
         out.header.stamp = enc.header.stamp

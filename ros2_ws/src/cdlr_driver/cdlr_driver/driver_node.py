@@ -63,7 +63,9 @@ PARAMS = [
              lo=0.001, hi=600.0),
     rc.Param('wait_for_peers', True, 'lockstep: start stepping only once controller and supervisor are connected'),
     rc.Param('min_sensor_subscribers', 2, 'lockstep: start once this many nodes subscribe to encoders and tensions '
-             '(controller + supervisor, plus any recorder or monitor)', lo=0, hi=100),
+             '(controller + supervisor, plus any recorder)', lo=0, hi=100),
+    rc.Param('min_truth_subscribers', 0, 'lockstep: start once this many nodes subscribe to /cdlr/sim/true_position '
+             '(a monitor, a recorder)', lo=0, hi=100),
     rc.Param('patient_type', 'none', 'built-in simulated patient force model', choices=('none', 'constant', 'scripted')),
     rc.Param('patient_force', [0.0, 0.0, -10.0], 'constant patient force at P (N)'),
     rc.Param('patient_start_time', 0.0, 'time the built-in patient force starts (s)', lo=0.0, hi=1e6),
@@ -394,7 +396,21 @@ class DriverNode(Node):
     def _spin_lockstep(self, executor, should_stop):
         if self.p['wait_for_peers']:
             self.get_logger().info('lockstep: waiting for controller and supervisor')
+            t_wait = time.monotonic()
             while not should_stop() and not self._peers_connected():
+                executor.spin_once(timeout_sec=0.05)
+                if time.monotonic() - t_wait > 10.0:
+                    t_wait = time.monotonic()
+                    self.get_logger().warning(
+                        f'lockstep: still waiting: encoders/tensions subscribers {self.pub_enc.get_subscription_count()}/'
+                        f"{self.pub_ten.get_subscription_count()} (need {self.p['min_sensor_subscribers']}), "
+                        f"true_position {self.pub_true.get_subscription_count()} "
+                        f"(need {self.p['min_truth_subscribers']}), command publishers "
+                        f'{self.count_publishers(rc.MOTOR_COMMAND) + self.count_publishers(rc.TORQUE_COMMAND)}, '
+                        f'S_index publishers {self.count_publishers(rc.SAFETY_INDEX)}')
+            # discovery is two-sided: give the readers time to match us before the first sample
+            settle = time.monotonic() + 0.5
+            while not should_stop() and time.monotonic() < settle:
                 executor.spin_once(timeout_sec=0.05)
         start = time.perf_counter()
         self.publish_sensors()
@@ -426,7 +442,7 @@ class DriverNode(Node):
     def _peers_connected(self):
         n = self.p['min_sensor_subscribers']
         return (self.pub_enc.get_subscription_count() >= n and self.pub_ten.get_subscription_count() >= n
-                and self.pub_true.get_subscription_count() >= max(0, n - 2)
+                and self.pub_true.get_subscription_count() >= self.p['min_truth_subscribers']
                 and (self.count_publishers(rc.MOTOR_COMMAND) + self.count_publishers(rc.TORQUE_COMMAND)) >= 1
                 and (self.p['heartbeat_timeout'] <= 0 or self.count_publishers(rc.SAFETY_INDEX) >= 1))
 

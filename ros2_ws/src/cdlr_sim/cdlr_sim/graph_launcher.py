@@ -114,7 +114,8 @@ class SessionMonitor:
         self.modes = []
         self.admittance = []
         self.driver_diag = {}
-        q = rc.CONTROL_QOS
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        q = QoSProfile(depth=20000, reliability=ReliabilityPolicy.RELIABLE)   # never drop a sample
         n = self.node
         n.create_subscription(PointStamped, rc.TRUE_POSITION, lambda m: self._point(self.truth, m), q)
         n.create_subscription(PointStamped, rc.REFERENCE, lambda m: self._point(self.reference, m), q)
@@ -168,6 +169,18 @@ class SessionMonitor:
         self.node.destroy_node()
         if self.rclpy.ok():
             self.rclpy.shutdown()
+
+    def wait_for_publishers(self, nodes, timeout: float) -> None:
+        """Before the driver starts stepping, see the publishers the summary needs."""
+        want = ([self.rc.REFERENCE, self.rc.COMMANDED_POSITION] if 'controller' in nodes else []) + \
+            ([self.rc.SAFETY_INDEX] if 'supervisor' in nodes else [])
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if all(self.node.count_publishers(t) > 0 for t in want):
+                time.sleep(0.2)
+                return
+            time.sleep(0.05)
+        raise LaunchError(f'publishers of {want} did not appear within {timeout:.0f} s')
 
     def save_series(self, path: str) -> None:
         """The collected time series as a NumPy .npz (t in s, positions in m)."""
@@ -266,8 +279,9 @@ def run(argv=None) -> int:
     if duration > 0:
         driver_params['duration'] = duration
     # lockstep starts once every sensor subscriber is connected: nodes, monitor, recorder
-    n_subs = sum(1 for n in graph['nodes'] if n in ('supervisor', 'controller')) + 1 + bool(graph['record'])
+    n_subs = sum(1 for n in graph['nodes'] if n in ('supervisor', 'controller')) + bool(graph['record'])
     driver_params.setdefault('min_sensor_subscribers', n_subs)
+    driver_params.setdefault('min_truth_subscribers', 1 + bool(graph['record']))
 
     with tempfile.TemporaryDirectory(prefix='cdlr_graph_') as tmp:
         params_file = os.path.join(tmp, 'params.yaml')
@@ -285,6 +299,8 @@ def run(argv=None) -> int:
         out = subprocess.DEVNULL if args.quiet else None
         try:
             for name, cmd in commands:
+                if name == 'driver':
+                    monitor.wait_for_publishers(graph['nodes'], timeout=float(graph['startup_timeout']))
                 procs[name] = subprocess.Popen(cmd, stdout=out, stderr=out)
                 if name == 'recorder':
                     time.sleep(1.0)    # let it subscribe before the first message

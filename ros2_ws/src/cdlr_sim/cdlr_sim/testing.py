@@ -73,24 +73,25 @@ class NodeProcess:
     def kill(self) -> None:
         self.proc.kill()
         self.proc.wait()
-        self._log.close()
 
     def output(self) -> str:
-        self._log.flush()
+        if not self._log.closed:
+            self._log.flush()
         with open(self.log_path, encoding='utf-8', errors='replace') as f:
             return f.read()
 
 
 @contextmanager
-def test_node(domain_id: int, name: str = 'cdlr_test_probe'):
+def probe_node(domain_id: int, name: str = 'cdlr_test_probe'):
     """An rclpy node in its own context on the test's domain (no global init)."""
     import rclpy
     from rclpy.context import Context
-    from rclpy.executors import SingleThreadedExecutor
+
+    from .ros_common import make_executor
     ctx = Context()
     rclpy.init(context=ctx, domain_id=domain_id)
     node = rclpy.create_node(name, context=ctx)
-    executor = SingleThreadedExecutor(context=ctx)
+    executor = make_executor(context=ctx)   # the C++ events executor keeps up with 1 kHz streams
     executor.add_node(node)
     node.executor_for_tests = executor
     try:
@@ -114,3 +115,123 @@ def spin_until(node, predicate: Callable[[], bool], timeout: float, step: float 
 
 def spin_for(node, seconds: float) -> None:
     spin_until(node, lambda: False, seconds)
+
+
+class GraphRun:
+    """The three nodes as separate processes plus a probe node that records topics.
+
+    with GraphRun(domain_id, 'e1_none.yaml', {'cdlr_driver': {'duration': 2.0}},
+                  topics={'/cdlr/tensions': JointState}) as g:
+        g.wait_finished(timeout=120)
+    g.messages['/cdlr/tensions'] -> list of messages, in arrival order
+
+    The session file's node sections are used as the nodes' parameter file;
+    overrides are merged per node. The driver starts stepping (lockstep) only
+    when the probe is subscribed too, so nothing published is missed.
+    """
+
+    NODES = (('supervisor', 'cdlr_safety', 'supervisor', 'cdlr_safety_supervisor'),
+             ('controller', 'cdlr_control', 'fsmva', 'cdlr_fsmva'),
+             ('driver', 'cdlr_driver', 'driver', 'cdlr_driver'))
+
+    def __init__(self, domain_id: int, session: str, overrides: dict | None = None, topics: dict | None = None,
+                 nodes=('supervisor', 'controller', 'driver'), latched_topics: dict | None = None):
+        from .graph_launcher import load_session
+        from . import ros_common as rc
+        self.rc = rc
+        self.domain_id = domain_id
+        path = session if os.path.isabs(session) else os.path.join(session_dir(), session)
+        self.graph_options, params = load_session(path)
+        for node, values in (overrides or {}).items():
+            params.setdefault(node, {}).setdefault('ros__parameters', {}).update(values)
+        self.topics = dict(topics or {})
+        drv = params.setdefault('cdlr_driver', {}).setdefault('ros__parameters', {})
+        probe_sensors = rc.ENCODERS in self.topics and rc.TENSIONS in self.topics
+        drv.setdefault('min_sensor_subscribers', sum(n in ('supervisor', 'controller') for n in nodes) + probe_sensors)
+        drv.setdefault('min_truth_subscribers', int(rc.TRUE_POSITION in self.topics))
+        self.params = params
+        self.latched_topics = dict(latched_topics or {})
+        self.node_keys = nodes
+        self.messages: dict[str, list] = {t: [] for t in {**self.topics, **self.latched_topics}}
+        self.arrival: dict[str, list] = {t: [] for t in self.messages}
+        self.procs: dict[str, NodeProcess] = {}
+        self.workdir = tempfile.mkdtemp(prefix='cdlr_graph_test_')
+        self.exit_codes: dict[str, int] = {}
+
+    def __enter__(self):
+        self._probe_cm = probe_node(self.domain_id)
+        self.probe = self._probe_cm.__enter__()
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        # deep queue: the probe must not drop samples while the test thread is busy
+        deep = QoSProfile(depth=20000, reliability=ReliabilityPolicy.RELIABLE)
+        for topic, typ in self.topics.items():
+            self.probe.create_subscription(typ, topic, self._collector(topic), deep)
+        for topic, typ in self.latched_topics.items():
+            self.probe.create_subscription(typ, topic, self._collector(topic), self.rc.LATCHED_QOS)
+        pfile = os.path.join(self.workdir, 'params.yaml')
+        with open(pfile, 'w', encoding='utf-8') as f:
+            yaml.safe_dump(self.params, f)
+        driver_topics = {self.rc.ENCODERS, self.rc.TENSIONS, self.rc.OPTICAL_POSITION, self.rc.TRUE_POSITION,
+                         self.rc.BRAKE, self.rc.DRIVER_DIAGNOSTICS, self.rc.CLOCK}
+        for key, pkg, exe, _ in self.NODES:
+            if key not in self.node_keys:
+                continue
+            if key == 'driver':
+                # the driver starts stepping at once: first let the probe see every other publisher
+                others = [t for t in self.messages if t not in driver_topics]
+                if not self.spin_until(lambda: all(self.probe.count_publishers(t) > 0 for t in others), 30.0):
+                    raise AssertionError(f'publishers of {others} did not appear\n{self.logs()}')
+                self.spin_for(0.2)
+            self.procs[key] = NodeProcess(pkg, exe, self.domain_id, args=['--ros-args', '--params-file', pfile],
+                                          workdir=self.workdir)
+        return self
+
+    def _collector(self, topic):
+        def cb(msg):
+            self.messages[topic].append(msg)
+            self.arrival[topic].append(time.monotonic())
+        return cb
+
+    def spin_until(self, predicate, timeout: float) -> bool:
+        return spin_until(self.probe, predicate, timeout)
+
+    def spin_for(self, seconds: float) -> None:
+        spin_until(self.probe, lambda: False, seconds)
+
+    def wait_finished(self, timeout: float) -> int:
+        """Spin until the driver exits (its `duration` reached); returns its exit code."""
+        driver = self.procs['driver']
+        ok = self.spin_until(lambda: not driver.alive(), timeout)
+        if not ok:
+            raise AssertionError(f'the driver did not finish within {timeout} s\n{self.logs()}')
+        self.spin_for(0.3)
+        return driver.proc.returncode
+
+    def call(self, srv_type, name: str, timeout: float = 10.0):
+        """Call a service from the probe; returns the response."""
+        client = self.probe.create_client(srv_type, name)
+        if not self.spin_until(client.service_is_ready, timeout):
+            raise AssertionError(f'service {name} not available')
+        future = client.call_async(srv_type.Request())
+        self.spin_until(future.done, timeout)
+        self.probe.destroy_client(client)
+        return future.result()
+
+    def logs(self) -> str:
+        return '\n'.join(f'--- {k} ---\n{p.output()[-4000:]}' for k, p in self.procs.items())
+
+    def __exit__(self, *exc):
+        for key in reversed(list(self.procs)):
+            self.exit_codes[key] = self.procs[key].stop()
+        self._probe_cm.__exit__(None, None, None)
+        return False
+
+
+def session_dir() -> str:
+    """The installed session files (share/cdlr_sim/config)."""
+    from ament_index_python.packages import get_package_share_directory
+    return os.path.join(get_package_share_directory('cdlr_sim'), 'config')
+
+
+def stamp_seconds(msg) -> float:
+    return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9

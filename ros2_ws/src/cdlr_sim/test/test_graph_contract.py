@@ -12,7 +12,7 @@ import subprocess
 import pytest
 
 from cdlr_sim.graph_launcher import resolve_executable
-from cdlr_sim.testing import NodeProcess, ros_env, spin_until, test_node
+from cdlr_sim.testing import NodeProcess, probe_node, spin_until
 
 pytestmark = [pytest.mark.integration, pytest.mark.timeout(120)]
 
@@ -81,7 +81,7 @@ def test_node_advertises_exactly_the_documented_topics(domain_id, node_key, pack
     name = NODE_NAMES[node_key]
     want_pubs, want_subs = expected(node_key, sim_clock=params.get('clock_mode') == 'sim')
     try:
-        with test_node(domain_id) as probe:
+        with probe_node(domain_id) as probe:
             def graph():
                 if name not in probe.get_node_names():
                     return None
