@@ -1,0 +1,573 @@
+"""FsmvaController: the whole ROS-free FSMVA controller (control.md).
+
+One call per control period:
+
+    command, status = ctrl.step(t, theta_meas, omega_meas, tensions_meas,
+                                tracker=None, s_index=None, s_index_age=None)
+
+1. reference X_d(tau), X_d', X_d'' from the trajectory (tau = reference time,
+   which starts at the first step and is time-shifted by freeze/resume);
+2. position estimate: forward kinematics of the encoders (cable stretch
+   corrected with the measured tensions), minus the tracker correction;
+3. interaction force F_hat (force_estimator.py);
+4. admittance: dX, dX', dX'' (admittance.py; mode detector, variable law,
+   stale S_index -> S = 0 and flagged);
+5. X_c = X_d + dX; the inner loop is aimed at X_c + c, where c is the optical
+   tracker's outer position correction (a slow, clamped integrator of
+   X_c(t_m) - P_tracker(t_m) at the tracker's measurement times t_m;
+   off by default) that removes kinematic calibration errors;
+6. T_ff = min-variance tension distribution holding m (X_c'' - g) - F_hat
+   (F_hat only with force_feedforward);
+7. theta_d = IK(X_c + c), with the cable stretch T_ff / k compensated,
+   theta_d', theta_d''; fuzzy sliding mode (sliding_mode.py) ->
+   torque command, velocity reference.
+
+Command semantics for the driver (docs/controller.md): apply
+
+    tau = sat(command.torque + servo_velocity_gain * (command.velocity_reference - omega))
+
+in the drive's velocity loop at the plant rate, with
+servo_velocity_gain = ctrl.servo_velocity_gain (J_m K = 1.2 N·m·s/rad by
+default); velocity_reference None (servo_split = False) means pure torque
+mode. command.angle_reference is theta_d (for logging / a position-mode drive).
+
+freeze() (e-stop): stop integrating, hold the reference; the command becomes
+the holding torque r T_meas with velocity_reference 0 (the driver brakes
+anyway). resume(t): the reference time is shifted so that the reference
+continues from where it froze, and the reference speed is ramped in over
+resume_ramp_time (reference position and velocity both continuous).
+"""
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass, field, fields, replace
+from typing import Any, Mapping, Optional
+
+import numpy as np
+
+from cdlr_sim.kinematics import cable_lengths, default_home
+from cdlr_sim.statics import distribute_tensions
+from cdlr_sim.trajectories import Trajectory, make_trajectory
+
+from .admittance import AdmittanceController, AdmittanceParams, ModeLaw, validate_admittance_params
+from .force_estimator import ACCEL_SOURCES, EncoderPosition, ForceEstimator
+from .presets import CONFIGURATIONS, PRESETS, admittance_preset
+from .sliding_mode import FuzzySlidingMode, SlidingModeParams, validate_sliding_mode_params
+
+
+@dataclass(frozen=True)
+class ControllerParams:
+    """Top-level parameters (flat names, as on the ROS node)."""
+    control_rate: float = 1000.0          # Hz; dt = 1 / control_rate
+    trajectory: str = 'e1'                # cdlr_sim.trajectories.make_trajectory name
+    admittance: str = 'none'              # none | small | medium | large | variable | custom
+    admittance_preset: str = 'paper'      # paper | recommended
+    force_feedforward: bool = True        # subtract F_hat in T_ff
+    force_cutoff: float = 5.0             # Hz, low-pass of F_hat
+    force_accel_cutoff: float = 10.0      # Hz, filtered differentiator for P''
+    force_accel_source: str = 'measured'  # measured | reference | none
+    force_filter_order: int = 2           # 1 or 2 cascaded first-order sections at force_cutoff
+    stretch_compensation: bool = True     # theta_d from the stretched cable length
+    tracker_correction: bool = False      # optical outer position correction
+    tracker_gain: float = 5.0             # 1/s, integrator gain of the correction
+    tracker_max: float = 0.02             # m, clamp of each correction component
+    tracker_timeout: float = 0.1          # s, longest gap integrated between two samples
+    resume_ramp_time: float = 0.5         # s, reference speed ramp after resume()
+    fk_iterations: int = 1                # Gauss-Newton iterations per step (warm start)
+
+
+def _is_num(v):
+    return not isinstance(v, bool) and isinstance(v, (int, float, np.floating, np.integer))
+
+
+def validate_controller_params(p: ControllerParams) -> ControllerParams:
+    def num(name, lo=0.0, lo_open=True, hi=None):
+        v = getattr(p, name)
+        if not _is_num(v) or not math.isfinite(float(v)):
+            raise ValueError(f'{name} = {v!r}: must be a finite number')
+        if v < lo or (lo_open and v == lo) or (hi is not None and v > hi):
+            raise ValueError(f"{name} = {v!r}: must be {'>' if lo_open else '>='} {lo}"
+                             + (f' and <= {hi}' if hi is not None else ''))
+    num('control_rate', hi=1e5)
+    num('force_cutoff', hi=1e4)
+    num('force_accel_cutoff', hi=1e4)
+    num('tracker_gain', lo_open=False, hi=1e3)
+    num('tracker_max', lo_open=False, hi=1.0)
+    num('tracker_timeout', hi=10.0)
+    num('resume_ramp_time', lo_open=False, hi=60.0)
+    if p.force_filter_order not in (1, 2) or isinstance(p.force_filter_order, bool):
+        raise ValueError(f'force_filter_order = {p.force_filter_order!r}: expected 1 or 2')
+    if not isinstance(p.fk_iterations, int) or isinstance(p.fk_iterations, bool) or not 1 <= p.fk_iterations <= 20:
+        raise ValueError(f'fk_iterations = {p.fk_iterations!r}: must be an integer in [1, 20]')
+    if p.admittance not in CONFIGURATIONS + ('custom',):
+        raise ValueError(f'admittance = {p.admittance!r}: expected one of {list(CONFIGURATIONS) + ["custom"]}')
+    if p.admittance_preset not in PRESETS:
+        raise ValueError(f'admittance_preset = {p.admittance_preset!r}: expected one of {list(PRESETS)}')
+    if p.force_accel_source not in ACCEL_SOURCES:
+        raise ValueError(f'force_accel_source = {p.force_accel_source!r}: expected one of {list(ACCEL_SOURCES)}')
+    for name in ('force_feedforward', 'stretch_compensation', 'tracker_correction'):
+        if not isinstance(getattr(p, name), bool):
+            raise ValueError(f'{name} = {getattr(p, name)!r}: must be true or false')
+    if not isinstance(p.trajectory, str):
+        raise ValueError(f'trajectory = {p.trajectory!r}: expected a trajectory name')
+    return p
+
+
+@dataclass
+class Command:
+    """What the driver applies (see module docstring)."""
+    stamp: float                               # time of the sensor sample it was computed from
+    torque: np.ndarray                         # (4,) feed-forward torque, N m
+    velocity_reference: Optional[np.ndarray]   # (4,) drum speed reference, rad/s; None = torque mode
+    angle_reference: np.ndarray                # (4,) theta_d, rad
+    servo_velocity_gain: float                 # N m s/rad the drive applies to (vref - omega)
+    hold: bool = False                         # True while frozen (holding torque, brake expected)
+
+
+@dataclass
+class Status:
+    t: float
+    t_ref: float                 # reference (trajectory) time
+    X_d: np.ndarray
+    X_c: np.ndarray              # X_d + dX (where the limb should be)
+    X_cmd: np.ndarray            # X_c + tracker correction (what the inner loop is aimed at)
+    dX: np.ndarray
+    dV: np.ndarray
+    F_hat: np.ndarray
+    P_est: np.ndarray
+    mode: str
+    M_d: np.ndarray
+    B_d: np.ndarray
+    K_d: np.ndarray
+    S: float                     # S_index used by the law (0 if stale)
+    s_stale: bool
+    s: np.ndarray                # sliding variables (4,)
+    eps: np.ndarray              # switching gains (4,)
+    T_ff: np.ndarray             # feed-forward tensions (4,)
+    feasible: bool               # tension distribution feasible at X_cmd
+    correction: np.ndarray       # tracker correction c (3,)
+    saturated: bool              # admittance bound active
+    frozen: bool
+    trajectory: Any = field(default=None, repr=False, compare=False)
+
+    @property
+    def phase(self) -> str:
+        """Phase label of the trajectory at t_ref (computed on access)."""
+        return '' if self.trajectory is None else str(self.trajectory.phase(self.t_ref))
+
+
+_ADM_FIELDS = {f.name for f in fields(AdmittanceParams)}
+_SMC_FIELDS = {f.name for f in fields(SlidingModeParams)}
+_TOP_FIELDS = {f.name for f in fields(ControllerParams)}
+_LAW_FIELDS = {f.name for f in fields(ModeLaw)}
+
+
+def parameter_names() -> list[str]:
+    """Every key set_parameters() accepts."""
+    names = sorted(_TOP_FIELDS)
+    for f in sorted(_ADM_FIELDS):
+        if f in ('active', 'passive'):
+            names += [f'admittance.{f}.{g}' for g in ('M0', 'alpha', 'B0', 'beta', 'K0', 'gamma')]
+        elif f != 'kind':
+            names.append(f'admittance.{f}')
+    names += [f'smc.{f}' for f in sorted(_SMC_FIELDS)]
+    names.append('trajectory_params')
+    return names
+
+
+class FsmvaController:
+    """The FSMVA controller (see module docstring).
+
+    FsmvaController(config, params=None, trajectory=None, trajectory_params=None,
+                    reference_lengths=None, start_time=None)
+
+    params: a mapping of flat parameter names (parameter_names()), e.g.
+        {'admittance': 'variable', 'smc.phi': 0.5, 'admittance.dx_max': 0.03}.
+    trajectory: a cdlr_sim Trajectory (overrides params['trajectory']).
+    trajectory_params: keyword arguments of make_trajectory (also settable as
+        the parameter 'trajectory_params').
+    reference_lengths: L_i0 of the encoders (default: lengths at default_home,
+        as the plant and cdlr_sim.kinematics).
+    start_time: when the reference starts (default: the first step's t).
+    """
+
+    def __init__(self, config, params: Mapping[str, Any] | None = None, trajectory: Trajectory | None = None,
+                 trajectory_params: Mapping[str, Any] | None = None, reference_lengths=None,
+                 start_time: float | None = None):
+        self.config = config
+        self.b = np.array(config.pulleys, dtype=float)
+        self._b = [tuple(float(v) for v in row) for row in self.b]
+        self.r = float(config.drum_radius)
+        self.ea = float(config.cable_ea)
+        self.m = float(config.total_mass)
+        self.g = np.asarray(config.gravity_vector, dtype=float)
+        self.L0 = (cable_lengths(self.b, default_home(config)) if reference_lengths is None
+                   else np.asarray(reference_lengths, dtype=float))
+        self._L0 = [float(v) for v in self.L0]
+        self.params = ControllerParams()
+        self.adm_overrides: dict[str, Any] = {}
+        self.adm_params = admittance_preset('none')
+        self.smc_params = SlidingModeParams()
+        self._trajectory_params = dict(trajectory_params or {})
+        self._pending_trajectory = None
+        self.smc = None
+        self._apply(dict(params or {}), initial=True)
+        if self.smc_params.servo_velocity_gain is None:
+            # resolve the drive gain once: the driver configures its velocity loop from it
+            self.smc_params = replace(self.smc_params,
+                                      servo_velocity_gain=float(config.motor_inertia) * self.smc_params.K)
+        if trajectory is not None:
+            self.trajectory = trajectory
+        self.start_time = start_time
+        self.reset()
+
+    # ------------------------------------------------------------------ parameters
+    def _resolve(self, changes: Mapping[str, Any]):
+        """Validated (top, adm, smc, overrides, traj_params) for a set of changes, or ValueError."""
+        top = {}
+        smc = {}
+        overrides = dict(self.adm_overrides)
+        traj_params = dict(self._trajectory_params)
+        for key, value in changes.items():
+            if not isinstance(key, str):
+                raise ValueError(f'{key!r}: parameter names are strings')
+            if key == 'trajectory_params':
+                if not isinstance(value, Mapping):
+                    raise ValueError(f'trajectory_params = {value!r}: expected a mapping')
+                traj_params = dict(value)
+            elif key in _TOP_FIELDS:
+                top[key] = value
+            elif key.startswith('smc.') and key[4:] in _SMC_FIELDS:
+                smc[key[4:]] = value
+            elif key.startswith('admittance.'):
+                sub = key[len('admittance.'):]
+                head = sub.split('.')[0]
+                if head in ('active', 'passive'):
+                    if sub.count('.') != 1 or sub.split('.')[1] not in _LAW_FIELDS:
+                        raise ValueError(f'{key}: unknown parameter (expected admittance.{head}.'
+                                         f'M0|alpha|B0|beta|K0|gamma)')
+                elif sub not in _ADM_FIELDS or sub == 'kind':
+                    raise ValueError(f'{key}: unknown parameter')
+                overrides[sub] = value
+            else:
+                raise ValueError(f'{key}: unknown parameter')
+        new_top = replace(self.params, **top) if top else self.params
+        validate_controller_params(new_top)
+        adm = self._build_admittance(new_top, overrides)
+        new_smc = replace(self.smc_params, **smc) if smc else self.smc_params
+        validate_sliding_mode_params(new_smc)
+        return new_top, adm, new_smc, overrides, traj_params
+
+    @staticmethod
+    def _build_admittance(top: ControllerParams, overrides: Mapping[str, Any]) -> AdmittanceParams:
+        base = admittance_preset('none' if top.admittance == 'custom' else top.admittance, top.admittance_preset)
+        kw: dict[str, Any] = {}
+        laws = {'active': base.active, 'passive': base.passive}
+        for sub, value in overrides.items():
+            if '.' in sub:
+                mode, f = sub.split('.')
+                if not _is_num(value):
+                    raise ValueError(f'admittance.{sub} = {value!r}: not a number')
+                laws[mode] = replace(laws[mode], **{f: float(value)})
+            else:
+                if sub in ('M', 'B', 'K', 'desired_force'):
+                    arr = np.atleast_1d(np.asarray(value, dtype=object))
+                    if arr.ndim != 1 or arr.shape[0] not in (1, 3) or not all(_is_num(v) for v in arr):
+                        raise ValueError(f'admittance.{sub} = {value!r}: expected a number or 3 numbers')
+                    value = tuple(float(v) for v in arr) * (3 if arr.shape[0] == 1 else 1)
+                kw[sub] = value
+        kw['active'], kw['passive'] = laws['active'], laws['passive']
+        if top.admittance == 'custom':
+            kw['kind'] = 'fixed'
+        p = replace(base, **kw)
+        try:
+            return validate_admittance_params(p)
+        except ValueError as exc:
+            raise ValueError(f'admittance.{exc}') from None
+
+    def _apply(self, changes: Mapping[str, Any], initial: bool = False) -> None:
+        top, adm, smc, overrides, traj_params = self._resolve(changes)
+        traj_changed = initial or top.trajectory != self.params.trajectory or traj_params != self._trajectory_params
+        if traj_changed:
+            try:
+                traj = make_trajectory(top.trajectory, **traj_params)
+            except (ValueError, TypeError) as exc:
+                raise ValueError(f'trajectory = {top.trajectory!r} ({traj_params}): {exc}') from None
+        self.params, self.adm_params, self.smc_params = top, adm, smc
+        self.adm_overrides, self._trajectory_params = overrides, traj_params
+        self.dt = 1.0 / top.control_rate
+        if traj_changed:
+            self.trajectory = traj
+        if not initial:
+            self.admittance.set_params(adm)
+            self.smc.set_params(smc)
+            self.estimator.set_cutoff(self.dt, top.force_cutoff)
+
+    def set_parameters(self, changes: Mapping[str, Any]) -> None:
+        """Validated run-time change (all or nothing); raises ValueError naming the parameter.
+
+        Admittance changes are applied bumplessly (state kept, rate-limited).
+        control_rate cannot change at run time, nor (after the first step)
+        smc.servo_split and smc.servo_velocity_gain; a trajectory change is
+        validated now and takes effect at the next reset() (the running
+        reference is never swapped under the limb).
+        """
+        changes = dict(changes)
+        if 'control_rate' in changes and changes['control_rate'] != self.params.control_rate:
+            raise ValueError('control_rate: cannot change while running (build a new controller)')
+        for key in ('smc.servo_split', 'smc.servo_velocity_gain'):
+            if self.steps > 0 and key in changes and changes[key] != getattr(self.smc_params, key[4:]):
+                raise ValueError(f'{key}: cannot change while running (the drive configures its velocity '
+                                 f'loop from it); build a new controller and restart the driver')
+        if 'trajectory' in changes or 'trajectory_params' in changes:
+            running = self.trajectory
+            self._apply(changes)
+            self._pending_trajectory = self.trajectory
+            self.trajectory = running
+        else:
+            self._apply(changes)
+
+    def get_parameters(self) -> dict:
+        """Current values of every parameter_names() key."""
+        out = {f.name: getattr(self.params, f.name) for f in fields(ControllerParams)}
+        for f in fields(AdmittanceParams):
+            if f.name == 'kind':
+                continue
+            v = getattr(self.adm_params, f.name)
+            if isinstance(v, ModeLaw):
+                for g in fields(ModeLaw):
+                    out[f'admittance.{f.name}.{g.name}'] = getattr(v, g.name)
+            else:
+                out[f'admittance.{f.name}'] = v
+        for f in fields(SlidingModeParams):
+            out[f'smc.{f.name}'] = getattr(self.smc_params, f.name)
+        out['trajectory_params'] = dict(self._trajectory_params)
+        return out
+
+    @property
+    def servo_velocity_gain(self) -> float:
+        """Gain (N m s/rad) the drive applies to (velocity_reference - omega); 0 in torque mode."""
+        return self.smc.servo_velocity_gain
+
+    # ------------------------------------------------------------------ state
+    def reset(self) -> None:
+        """Back to the start of the trajectory (call with the plant at its start pose)."""
+        if self._pending_trajectory is not None:
+            self.trajectory = self._pending_trajectory
+            self._pending_trajectory = None
+        p = self.params
+        self.admittance = AdmittanceController(self.adm_params, self.dt)
+        if self.smc is None:
+            self.smc = FuzzySlidingMode(self.config, self.smc_params, self.dt)
+        else:
+            self.smc.set_params(self.smc_params)
+        self.smc.reset()
+        P0 = self.trajectory.initial_position
+        self.encoder_position = EncoderPosition(self.config, self.L0, P0, p.fk_iterations)
+        self.estimator = ForceEstimator(self.config, self.dt, p.force_cutoff, p.force_accel_cutoff,
+                                        p.force_accel_source, order=p.force_filter_order)
+        self.correction = np.zeros(3)
+        self._xc_history: deque = deque(maxlen=max(16, int(1.0 / self.dt)))
+        self._last_tracker_time = None
+        self.frozen = False
+        self._t0 = None                  # time at reference time 0
+        self._tau = 0.0                  # reference time
+        self._rate = 1.0                 # d tau / dt (resume ramp)
+        self._last_t = None
+        self._last_acc_c = None
+        self.last_command: Command | None = None
+        self.last_status: Status | None = None
+        self.steps = 0
+
+    def freeze(self) -> None:
+        """E-stop: stop integrating, hold the reference (resume() continues from here)."""
+        self.frozen = True
+
+    def resume(self, t: float | None = None) -> None:
+        """Continue after a freeze without a jump: the reference resumes from where it froze.
+
+        The reference time is shifted (it did not advance while frozen) and its
+        rate ramps from 0 to 1 over resume_ramp_time, so the reference position
+        and velocity are continuous.
+        """
+        if not self.frozen:
+            return
+        self.frozen = False
+        self._rate = 0.0 if self.params.resume_ramp_time > 0 else 1.0
+        self.smc.reset()
+        if t is not None:
+            self._last_t = float(t)
+
+    # ------------------------------------------------------------------ the step
+    def _advance_reference_time(self, t: float) -> None:
+        if self._t0 is None:
+            self._t0 = t if self.start_time is None else float(self.start_time)
+            self._tau = t - self._t0
+            self._last_t = t
+            return
+        dt = t - self._last_t if self._last_t is not None else 0.0
+        self._last_t = t
+        if dt <= 0.0:
+            return
+        ramp = self.params.resume_ramp_time
+        if self._rate < 1.0 and ramp > 0:
+            r0 = self._rate
+            self._rate = min(1.0, r0 + dt / ramp)
+            self._tau += 0.5 * (r0 + self._rate) * dt
+        else:
+            self._rate = 1.0
+            self._tau += dt
+
+    def _reference(self):
+        pos, vel, acc = self.trajectory.sample(self._tau)
+        rho = self._rate
+        if rho < 1.0:
+            rho_dot = 1.0 / self.params.resume_ramp_time
+            acc = rho * rho * acc + rho_dot * vel
+            vel = rho * vel
+        return pos, vel, acc
+
+    def _hold_command(self, t, tensions_meas) -> Command:
+        last = self.last_command
+        T = np.maximum(np.asarray(tensions_meas, dtype=float), 0.0)
+        angle = last.angle_reference.copy() if last is not None else np.zeros(4)
+        vref = np.zeros(4) if self.smc.params.servo_split else None
+        return Command(stamp=t, torque=self.r * T, velocity_reference=vref, angle_reference=angle,
+                       servo_velocity_gain=self.servo_velocity_gain, hold=True)
+
+    def _tracker_update(self, tracker) -> None:
+        """Outer position correction from tracker samples [(t_meas, P)] or one (t_meas, P)."""
+        if tracker is None:
+            return
+        samples = tracker
+        if isinstance(tracker, tuple) and len(tracker) == 2 and np.ndim(tracker[1]) == 1:
+            samples = [tracker]
+        p = self.params
+        for t_m, P_m in samples:
+            P_m = np.asarray(P_m, dtype=float)
+            if P_m.shape != (3,) or not np.all(np.isfinite(P_m)):
+                continue
+            Xc_m = self._xc_at(float(t_m))
+            if Xc_m is None:
+                continue
+            if self._last_tracker_time is None:
+                gap = 0.0
+            else:
+                gap = min(max(0.0, float(t_m) - self._last_tracker_time), p.tracker_timeout)
+            self._last_tracker_time = float(t_m)
+            if p.tracker_correction and gap > 0.0:
+                self.correction = np.clip(self.correction + p.tracker_gain * gap * (Xc_m - P_m),
+                                          -p.tracker_max, p.tracker_max)
+
+    def _xc_at(self, t_m: float):
+        """X_c at a past time (linear interpolation in the history), None if outside it."""
+        h = self._xc_history
+        if not h or t_m < h[0][0] - 1e-9 or t_m > h[-1][0] + 1e-9:
+            return None
+        for k in range(len(h) - 1, -1, -1):
+            if h[k][0] <= t_m + 1e-12:
+                if k == len(h) - 1:
+                    return h[k][1]
+                t0, x0 = h[k]
+                t1, x1 = h[k + 1]
+                w = 0.0 if t1 <= t0 else (t_m - t0) / (t1 - t0)
+                return x0 + w * (x1 - x0)
+        return h[0][1]
+
+    def step(self, t: float, theta_meas, omega_meas, tensions_meas, tracker=None,
+             s_index: float | None = None, s_index_age: float | None = None) -> tuple[Command, Status]:
+        """One control period.
+
+        t: time of the sensor sample (s). theta_meas, omega_meas: (4,) drum
+        angles (rad) and speeds (rad/s). tensions_meas: (4,) N. tracker: None,
+        one (t_meas, P) or a list of them (the samples that became available).
+        s_index: latest S_index in [0, 1] (None if none yet); s_index_age: its
+        age (s) at t. Returns (Command, Status).
+        """
+        t = float(t)
+        theta = np.asarray(theta_meas, dtype=float)
+        omega = np.asarray(omega_meas, dtype=float)
+        tens = np.asarray(tensions_meas, dtype=float)
+        if self.frozen:
+            self._last_t = t
+            cmd = self._hold_command(t, tens)
+            self.last_command = cmd
+            st = replace(self.last_status, t=t, frozen=True) if self.last_status is not None else None
+            self.last_status = st
+            return cmd, st
+        self._advance_reference_time(t)
+        self.steps += 1
+        p = self.params
+        Xd, Vd, Ad = self._reference()
+
+        # position estimate and tracker correction
+        self._tracker_update(tracker)
+        P_fk = self.encoder_position.update(theta, tens)
+        P_est = P_fk - self.correction
+
+        # interaction force
+        F_hat = self.estimator.update(P_est, tens, self._last_acc_c)
+
+        # admittance
+        out = self.admittance.step(self._tau, F_hat, Vd, s_index, s_index_age)
+        Xc = Xd + out.dX
+        Vc = Vd + out.dV
+        Ac = Ad + out.dA
+        self._last_acc_c = Ac
+        self._xc_history.append((t, Xc))
+        Xcmd = Xc + self.correction
+
+        # feed-forward tensions
+        F_ext = self.m * self.g - self.m * Ac
+        if p.force_feedforward:
+            F_ext = F_ext + F_hat
+        dist = distribute_tensions(self.config, Xcmd, F_ext, dP=Vc)
+        T_ff = dist.tensions
+        if not np.all(np.isfinite(T_ff)):
+            T_ff = np.full(4, self.config.tension_min)
+        T_ff = np.maximum(T_ff, 0.0)
+
+        # inverse kinematics of X_cmd (and derivatives), plain floats
+        xc, yc, zc = Xcmd.tolist()
+        vx, vy, vz = Vc.tolist()
+        ax, ay, az = Ac.tolist()
+        v2 = vx * vx + vy * vy + vz * vz
+        r, ea, L0 = self.r, self.ea, self._L0
+        Tl = T_ff.tolist()
+        theta_d, theta_d_dot, theta_d_ddot, jac = [0.0] * 4, [0.0] * 4, [0.0] * 4, []
+        stretch = p.stretch_compensation
+        for i in range(4):
+            bx, by, bz = self._b[i]
+            dx, dy, dz = bx - xc, by - yc, bz - zc
+            L = math.sqrt(dx * dx + dy * dy + dz * dz)
+            ux, uy, uz = dx / L, dy / L, dz / L
+            udv = ux * vx + uy * vy + uz * vz
+            Ldd = -(ux * ax + uy * ay + uz * az) + (v2 - udv * udv) / L
+            l_d = L * ea / (ea + Tl[i]) if stretch else L
+            theta_d[i] = (L0[i] - l_d) / r
+            theta_d_dot[i] = udv / r
+            theta_d_ddot[i] = -Ldd / r
+            jac.append((-ux, -uy, -uz))
+        theta_d = np.array(theta_d)
+
+        torque, vref, s, eps = self.smc.compute(theta_d.tolist(), theta_d_dot, theta_d_ddot,
+                                                theta.tolist(), omega.tolist(), Tl,
+                                                jacobian=np.array(jac) if self.smc.params.inertia == 'full' else None,
+                                                null_vector=dist.null_vector.tolist() if self.smc.params.K_i > 0 else None)
+        cmd = Command(stamp=t, torque=torque, velocity_reference=vref, angle_reference=theta_d,
+                      servo_velocity_gain=self.servo_velocity_gain)
+        st = Status(t=t, t_ref=self._tau, X_d=Xd, X_c=Xc, X_cmd=Xcmd, dX=out.dX, dV=out.dV, F_hat=F_hat,
+                    P_est=P_est, mode=out.mode, M_d=out.M, B_d=out.B, K_d=out.K, S=out.S, s_stale=out.s_stale,
+                    s=s, eps=eps, T_ff=T_ff, feasible=bool(dist.feasible), correction=self.correction.copy(),
+                    saturated=out.saturated, frozen=False, trajectory=self.trajectory)
+        self.last_command, self.last_status = cmd, st
+        return cmd, st
+
+    @property
+    def reference_time(self) -> float:
+        return self._tau
+
+    @property
+    def mode_switches(self) -> int:
+        return self.admittance.detector.switches

@@ -1,0 +1,224 @@
+"""Interaction-force estimate from the tension sensors (control.md, "Outer loop").
+
+The robot has no force sensor at the cuff. From the end-effector's equation
+of motion m P'' = sum_i (T_i + t_ei) u_i + m g + F,
+
+    F_hat = m P'' - sum_i (T_i + t_ei) u_i - m g,
+
+with T_i the measured tensions, t_ei the (modelled) elastic-element forces,
+u_i the cable directions at the position estimate, and P'' from a filtered
+differentiator of the position estimate (a second-order state-variable
+filter: P'' is its internal acceleration, so the estimate is band-limited to
+`accel_cutoff`); the result is low-pass filtered (`order` = 2 cascaded
+first-order sections by default, each exact-discretised at `cutoff`: the
+cable-mass modes at 18-60 Hz make the raw estimate ring by several newtons
+for a vibration of a few hundredths of a millimetre, m omega^2 x). `accel_source = 'reference'` uses the commanded
+acceleration X_c'' instead (the inner loop tracks it closely; less noise),
+'none' drops the inertial term (quasi-static estimate).
+
+Also `EncoderPosition`: the position estimate from the encoders, Gauss-Newton
+forward kinematics warm-started from the last estimate, with the measured
+tensions used to correct the paid-out lengths for the cable stretch
+(L_i = l_i (1 + T_i / EA)).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+ACCEL_SOURCES = ('measured', 'reference', 'none')
+
+
+class SecondOrderDifferentiator:
+    """p'' = w^2 (u - p) - 2 zeta w p' (semi-implicit Euler, substepped): filtered p, p', p''.
+
+    Transfer function from u to p: w^2 / (s^2 + 2 zeta w s + w^2); p' and p''
+    are the band-limited first and second derivatives of u.
+    """
+
+    def __init__(self, dt: float, cutoff_hz: float, zeta: float = 0.8, dim: int = 3):
+        self.dt = float(dt)
+        self.w = 2.0 * math.pi * float(cutoff_hz)
+        self.zeta = float(zeta)
+        self.dim = dim
+        self.p = None
+        self.v = [0.0] * dim
+        self.a = [0.0] * dim
+        # keep w h <= 0.2 for accuracy/stability of the explicit part
+        self.n_sub = max(1, int(math.ceil(self.w * self.dt / 0.2)))
+
+    def reset(self, u) -> None:
+        self.p = [float(x) for x in u]
+        self.v = [0.0] * self.dim
+        self.a = [0.0] * self.dim
+
+    def update(self, u) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        if self.p is None:
+            self.reset(u)
+            return np.array(self.p), np.array(self.v), np.array(self.a)
+        h = self.dt / self.n_sub
+        w2, c = self.w * self.w, 2.0 * self.zeta * self.w
+        p, v, a = self.p, self.v, self.a
+        inv_dt = 1.0 / self.dt
+        for i in range(self.dim):
+            ui = float(u[i])
+            pi, vi = p[i], v[i]
+            v0 = vi
+            for _ in range(self.n_sub):
+                vi += h * (w2 * (ui - pi) - c * vi)
+                pi += h * vi
+            # the mean acceleration over the period (unbiased for a held, stepwise input)
+            p[i], v[i], a[i] = pi, vi, (vi - v0) * inv_dt
+        return np.array(p), np.array(v), np.array(a)
+
+
+class LowPass:
+    """First-order low-pass, exact discretisation y += (1 - e^{-2 pi fc dt}) (u - y)."""
+
+    def __init__(self, dt: float, cutoff_hz: float):
+        self.set(dt, cutoff_hz)
+        self.y = None
+
+    def set(self, dt: float, cutoff_hz: float) -> None:
+        self.dt = float(dt)
+        self.cutoff = float(cutoff_hz)
+        self.alpha = 1.0 if math.isinf(cutoff_hz) else 1.0 - math.exp(-2.0 * math.pi * cutoff_hz * dt)
+
+    def reset(self, u=None) -> None:
+        self.y = None if u is None else [float(x) for x in u]
+
+    def update(self, u) -> np.ndarray:
+        if self.y is None:
+            self.y = [float(x) for x in u]
+        else:
+            al = self.alpha
+            y = self.y
+            for i in range(len(y)):
+                y[i] += al * (float(u[i]) - y[i])
+        return np.array(self.y)
+
+
+class EncoderPosition:
+    """P from the drum angles by forward kinematics (Gauss-Newton, warm start).
+
+    Pure-Python floats (4 cables, 3x3 normal equations): ~10 us per iteration.
+    One iteration from the previous estimate is enough at the control rate
+    (the motion per period is < 1 mm, the Gauss-Newton error is quadratic).
+    """
+
+    def __init__(self, config, reference_lengths: np.ndarray, P0: np.ndarray, iterations: int = 1):
+        self.b = [tuple(float(v) for v in row) for row in np.asarray(config.pulleys, dtype=float)]
+        self.r = float(config.drum_radius)
+        self.ea = float(config.cable_ea)
+        self.L0 = [float(v) for v in np.asarray(reference_lengths, dtype=float)]
+        self.P = [float(v) for v in P0]
+        self.iterations = int(iterations)
+
+    def update(self, theta, tensions=None) -> np.ndarray:
+        r, ea = self.r, self.ea
+        th = [float(v) for v in theta]
+        l = [self.L0[i] - r * th[i] for i in range(4)]
+        if tensions is not None:
+            for i in range(4):
+                T = float(tensions[i])
+                if T > 0.0:
+                    l[i] *= 1.0 + T / ea
+        px, py, pz = self.P
+        for _ in range(self.iterations):
+            a00 = a01 = a02 = a11 = a12 = a22 = 0.0
+            g0 = g1 = g2 = 0.0
+            for i in range(4):
+                bx, by, bz = self.b[i]
+                dx, dy, dz = bx - px, by - py, bz - pz
+                L = math.sqrt(dx * dx + dy * dy + dz * dz)
+                jx, jy, jz = -dx / L, -dy / L, -dz / L        # dL/dP
+                res = L - l[i]
+                a00 += jx * jx; a01 += jx * jy; a02 += jx * jz
+                a11 += jy * jy; a12 += jy * jz; a22 += jz * jz
+                g0 += jx * res; g1 += jy * res; g2 += jz * res
+            c00 = a11 * a22 - a12 * a12
+            c01 = a02 * a12 - a01 * a22
+            c02 = a01 * a12 - a02 * a11
+            c11 = a00 * a22 - a02 * a02
+            c12 = a01 * a02 - a00 * a12
+            c22 = a00 * a11 - a01 * a01
+            det = a00 * c00 + a01 * c01 + a02 * c02
+            if not det > 1e-15:
+                break
+            px -= (c00 * g0 + c01 * g1 + c02 * g2) / det
+            py -= (c01 * g0 + c11 * g1 + c12 * g2) / det
+            pz -= (c02 * g0 + c12 * g1 + c22 * g2) / det
+        if math.isfinite(px + py + pz):
+            self.P = [px, py, pz]
+        return np.array(self.P)
+
+
+class ForceEstimator:
+    """F_hat = m P'' - sum (T_i + t_ei) u_i - m g, low-pass filtered."""
+
+    def __init__(self, config, dt: float, cutoff: float = 5.0, accel_cutoff: float = 10.0,
+                 accel_source: str = 'measured', mass: float | None = None, order: int = 2):
+        if accel_source not in ACCEL_SOURCES:
+            raise ValueError(f'force_accel_source = {accel_source!r}: expected one of {list(ACCEL_SOURCES)}')
+        self.config = config
+        self.b = np.array(config.pulleys, dtype=float)
+        self._b = [tuple(float(v) for v in row) for row in self.b]
+        self.mass = float(config.total_mass if mass is None else mass)
+        self.g = np.asarray(config.gravity_vector, dtype=float)
+        self.elastic = config.elastic
+        self.accel_source = accel_source
+        self.diff = SecondOrderDifferentiator(dt, accel_cutoff)
+        if order not in (1, 2):
+            raise ValueError(f'force_filter_order = {order!r}: expected 1 or 2')
+        self.order = order
+        self.lpf = LowPass(dt, cutoff)
+        self.lpf2 = LowPass(dt, cutoff) if order == 2 else None
+        self.raw = np.zeros(3)
+        self.value = np.zeros(3)
+        self.acc = np.zeros(3)
+
+    def reset(self) -> None:
+        self.diff.p = None
+        self.lpf.reset()
+        if self.lpf2 is not None:
+            self.lpf2.reset()
+
+    def set_cutoff(self, dt: float, cutoff: float) -> None:
+        self.lpf.set(dt, cutoff)
+        if self.lpf2 is not None:
+            self.lpf2.set(dt, cutoff)
+
+    def cable_force(self, P, tensions, V=None) -> np.ndarray:
+        """sum_i (T_i + t_ei) u_i at P (physical elastic sign: the real springs)."""
+        px, py, pz = (float(v) for v in P)
+        el = self.elastic
+        fx = fy = fz = 0.0
+        for i in range(4):
+            bx, by, bz = self._b[i]
+            dx, dy, dz = bx - px, by - py, bz - pz
+            L = math.sqrt(dx * dx + dy * dy + dz * dz)
+            ux, uy, uz = dx / L, dy / L, dz / L
+            f = float(tensions[i])
+            if el is not None:
+                f += el.stiffness * (L - el.free_length)
+                if V is not None and el.damping:
+                    f -= el.damping * (ux * V[0] + uy * V[1] + uz * V[2])
+            fx += f * ux; fy += f * uy; fz += f * uz
+        return np.array([fx, fy, fz])
+
+    def update(self, P, tensions, reference_acceleration=None) -> np.ndarray:
+        Pf, Vf, Af = self.diff.update(P)
+        if self.accel_source == 'measured':
+            acc = Af
+        elif self.accel_source == 'reference' and reference_acceleration is not None:
+            acc = np.asarray(reference_acceleration, dtype=float)
+        else:
+            acc = np.zeros(3)
+        self.acc = acc
+        self.raw = self.mass * acc - self.cable_force(P, tensions, Vf) - self.mass * self.g
+        y = self.lpf.update(self.raw)
+        if self.lpf2 is not None:
+            y = self.lpf2.update(y)
+        self.value = y
+        return self.value.copy()

@@ -1,0 +1,81 @@
+"""Interaction-force estimate: statics exactness, filtered differentiator, closed-loop convergence."""
+import numpy as np
+import pytest
+
+from cdlr_control.closed_loop import run_closed_loop
+from cdlr_control.force_estimator import EncoderPosition, ForceEstimator, LowPass, SecondOrderDifferentiator
+from cdlr_sim.config import default_config
+from cdlr_sim.kinematics import Kinematics
+from cdlr_sim.patient import ConstantForce
+from cdlr_sim.statics import distribute_tensions
+
+
+@pytest.fixture(scope='module')
+def cfg():
+    return default_config()
+
+
+@pytest.mark.parametrize('group', ['none', 'A'])
+def test_static_estimate_is_exact(cfg, group):
+    c = cfg.with_changes(elastic_group=group)
+    P = np.array([0.25, 0.9, 0.45])
+    F = np.array([2.0, -3.0, -10.0])
+    dist = distribute_tensions(c, P, c.total_mass * c.gravity_vector + F, elastic_sign='physical')
+    est = ForceEstimator(c, 1e-3, accel_source='none')
+    for _ in range(10):
+        F_hat = est.update(P, dist.tensions)
+    assert np.allclose(F_hat, F, atol=1e-9)
+
+
+@pytest.mark.parametrize('dt', [1e-3, 5e-3, 1e-2])
+def test_differentiator_acceleration_is_unbiased_for_sampled_input(dt):
+    d = SecondOrderDifferentiator(dt, 10.0)
+    t = np.arange(0.0, 4.0, dt)
+    u = np.stack([0.05 * np.sin(t), 0.02 * t, 0.0 * t], axis=1)
+    acc = np.array([d.update(x)[2] for x in u])
+    k = int(1.0 / dt)
+    # 10 Hz filter on a 0.16 Hz signal: small lag, no bias
+    assert np.max(np.abs(acc[k:, 0] + 0.05 * np.sin(t[k:]))) < 3e-3
+    assert np.max(np.abs(acc[k:, 1])) < 1e-9
+
+
+def test_lowpass_exact_discretisation():
+    lp = LowPass(1e-3, 5.0)
+    lp.update([0.0])
+    for _ in range(int(1 / (2 * np.pi * 5.0) / 1e-3)):
+        y = lp.update([1.0])
+    assert y[0] == pytest.approx(1 - np.exp(-1), abs=0.02)      # one time constant -> 63 %
+
+
+def test_encoder_position_converges_to_the_true_pose(cfg):
+    kin = Kinematics(cfg)
+    P = np.array([0.26, 0.95, 0.41])
+    T = np.array([40.0, 55.0, 60.0, 45.0])
+    l = kin.lengths(P) * cfg.cable_ea / (cfg.cable_ea + T)    # paid-out (unstretched) lengths
+    theta = (kin.L0 - l) / cfg.drum_radius
+    ep = EncoderPosition(cfg, kin.L0, P + np.array([1e-3, -2e-3, 1e-3]), iterations=1)
+    for _ in range(4):
+        est = ep.update(theta, T)
+    assert np.allclose(est, P, atol=1e-10)
+
+
+def test_estimate_converges_to_a_known_constant_force_in_closed_loop(cfg):
+    """Hold the start pose of E1 with noisy, quantised sensors; F_hat -> the true 10 N + lateral force."""
+    F = np.array([3.0, -2.0, -10.0])
+    res = run_closed_loop('e1', {'trajectory': 'hold', 'force_feedforward': True},
+                          trajectory_params={'position': [0.25, 0.84, 0.38], 'duration': 5.0},
+                          rate=1000.0, delay=0.001, duration=1.5, patient=ConstantForce(tuple(F)))
+    late = res.F_hat[res.t > 0.5]
+    assert np.allclose(late.mean(axis=0), F, atol=0.2)
+    assert np.all(np.abs(late - F).max(axis=0) < 1.0)
+
+
+def test_estimate_follows_a_force_step_on_a_moving_limb(cfg):
+    """E1 motion, force switched on at 0.5 s (the plant starts without it): converges within ~0.3 s."""
+    from cdlr_sim.patient import ScriptedForce
+    patient = ScriptedForce([(0.5, 10.0, (0.0, 0.0, -10.0))], ramp_time=0.05)
+    res = run_closed_loop('e1', {}, rate=1000.0, delay=0.001, duration=2.0, patient=patient)
+    late = res.F_hat[res.t > 1.0]
+    assert np.allclose(late.mean(axis=0), [0.0, 0.0, -10.0], atol=0.3)
+    early = res.F_hat[res.t < 0.45]
+    assert np.all(np.abs(early).max(axis=0) < 1.0)
