@@ -1,5 +1,4 @@
 """Fuzzy gain: rule table principles, surface, interpolation, scikit-fuzzy reference."""
-import time
 
 import numpy as np
 import pytest
@@ -114,7 +113,6 @@ def test_interpolated_surface_matches_direct_inference(fz):
 
 
 def test_direct_inference_matches_scikit_fuzzy_controlsystem(fz):
-    pytest.importorskip('networkx', reason='skfuzzy.control needs networkx (requirements.txt)')
     from cdlr_control.fuzzy import skfuzzy_reference
     rng = np.random.default_rng(3)
     pts = np.vstack([rng.uniform(-1, 1, (10, 2)), [[0, 0], [1, 1], [-1, 0.5], [0.33, -0.66], [0.9, -0.1]]])
@@ -123,13 +121,11 @@ def test_direct_inference_matches_scikit_fuzzy_controlsystem(fz):
     assert np.max(np.abs(ref - mine)) < 2e-3       # same rules, same sampled output universe
 
 
-def test_scalar_gain_is_fast(fz):
-    n = 20000
-    t0 = time.perf_counter()
-    for k in range(n):
-        fz.gain(0.3 * k % 7.0, 10.0)
-    per_call = (time.perf_counter() - t0) / n
-    assert per_call < 20e-6
+def test_scalar_gain_equals_vectorised_surface(fz):
+    """The per-motor scalar path (used at 1 kHz; timed in the benchmark) is the same surface."""
+    s = np.array([0.3 * k % 7.0 - 3.5 for k in range(50)])
+    sd = np.linspace(-20.0, 20.0, 50)
+    assert np.allclose([fz.gain(a, b) for a, b in zip(s, sd)], fz.gain_array(s, sd), atol=1e-12)
 
 
 def test_parameters_are_validated():
