@@ -101,14 +101,16 @@ class FsmvaNode(Node):
         self.step_cost = []
 
         q = rc.CONTROL_QOS
+        # Real time acts on the newest sample only (a backlog is stale data); lockstep needs every one.
+        sensor_q = q if p['lockstep'] else rc.LATEST_QOS
         self.pub_cmd = self.create_publisher(JointState, rc.MOTOR_COMMAND, q)
         self.pub_ref = self.create_publisher(PointStamped, rc.REFERENCE, q)
         self.pub_xc = self.create_publisher(PointStamped, rc.COMMANDED_POSITION, q)
         self.pub_force = self.create_publisher(WrenchStamped, rc.INTERACTION_FORCE, q)
         self.pub_state = self.create_publisher(DiagnosticArray, rc.CONTROLLER_STATE, rc.STATUS_QOS)
         self.sync = rc.StampSync(self.on_sample, exact=p['sync_mode'] == 'exact')
-        self.create_subscription(JointState, rc.ENCODERS, self.on_encoders, q)
-        self.create_subscription(JointState, rc.TENSIONS, self.on_tensions, q)
+        self.create_subscription(JointState, rc.ENCODERS, self.on_encoders, sensor_q)
+        self.create_subscription(JointState, rc.TENSIONS, self.on_tensions, sensor_q)
         self.create_subscription(PointStamped, rc.OPTICAL_POSITION, self.on_tracker, q)
         self.create_subscription(Float64, rc.SAFETY_INDEX, self.on_index, q)
         self.create_subscription(Bool, rc.ESTOP, self.on_estop, rc.LATCHED_QOS)

@@ -259,6 +259,7 @@ class DriverNode(Node):
     def _engage(self, reason, value):
         was_stopped = self.brake.stopped
         self.brake.engage(reason, value, self._t_seconds())
+        self.stats.mark(f'brake_{reason}_wall_ns', time.time_ns())
         if not was_stopped:
             self.stats.mark('brake_wall_ns', time.time_ns())
             self.get_logger().error(f'BRAKE engaged: {reason} (value {value:.6g}) at t={self._t_seconds():.4f} s')

@@ -33,6 +33,7 @@ FACTORS = ('index', 's_struc', 'f_v', 'phi_TP', 'phi_T', 'phi_KP', 'phi_K', 'phi
 PARAMS = [
     rc.Param('robot_config', '', 'robot YAML file (empty: the packaged default)'),
     rc.Param('initial_position', [0.25, 0.84, 0.38], 'start pose of P (m): first guess of the encoder kinematics'),
+    rc.Param('lockstep', False, 'lockstep simulation: evaluate every sample (else only the newest)'),
     rc.Param('sync_mode', 'exact', 'exact: pair encoders and tensions with equal stamps; latest: use latest tensions',
              choices=('exact', 'latest')),
     rc.Param('sensor_timeout', 0.1, 'stop when encoders or tensions are silent this long (wall s)', lo=0.001, hi=60.0),
@@ -76,15 +77,18 @@ class SupervisorNode(Node):
         self.last_rx = {'encoders': None, 'tensions': None}
         self.samples = 0
         self.estop_published = None
+        self.stop_wall_ns = 0              # wall time the latch was published (e-stop latency benchmark)
         self.last_estop_pub = 0.0
 
         q = rc.CONTROL_QOS
+        # Real time acts on the newest sample only (a backlog is stale data); lockstep needs every one.
+        sensor_q = q if p['lockstep'] else rc.LATEST_QOS
         self.pub_index = self.create_publisher(Float64, rc.SAFETY_INDEX, q)
         self.pub_diag = self.create_publisher(DiagnosticArray, rc.SAFETY_DIAGNOSTICS, rc.STATUS_QOS)
         self.pub_estop = self.create_publisher(Bool, rc.ESTOP, rc.LATCHED_QOS)
         self.sync = rc.StampSync(self.on_sample, exact=p['sync_mode'] == 'exact')
-        self.create_subscription(JointState, rc.ENCODERS, self.on_encoders, q)
-        self.create_subscription(JointState, rc.TENSIONS, self.on_tensions, q)
+        self.create_subscription(JointState, rc.ENCODERS, self.on_encoders, sensor_q)
+        self.create_subscription(JointState, rc.TENSIONS, self.on_tensions, sensor_q)
         self.create_subscription(PointStamped, rc.OPTICAL_POSITION, self.on_tracker, q)
         self.create_service(Trigger, rc.SAFETY_RESET, self.on_reset)
         self.driver_reset = self.create_client(Trigger, rc.DRIVER_RESET)
@@ -155,6 +159,7 @@ class SupervisorNode(Node):
         now = time.monotonic()
         if force or latched != self.estop_published or now - self.last_estop_pub > self.p['estop_republish_period']:
             if latched and self.estop_published is not True:
+                self.stop_wall_ns = time.time_ns()
                 self.get_logger().error(f'E-STOP latched: {self.rules.stop.as_text()}')
             self.pub_estop.publish(Bool(data=latched))
             self.estop_published = latched
@@ -173,6 +178,7 @@ class SupervisorNode(Node):
               'stop_value': f'{self.rules.stop.value:.6g}' if self.rules.stop else '',
               'stop_time': f'{self.rules.stop.time:.6f}' if self.rules.stop else '',
               'stop_detail': self.rules.stop.detail if self.rules.stop else '',
+              'stop_wall_ns': str(self.stop_wall_ns) if self.rules.stop else '',
               'violations': ';'.join(f'{c}={v:.6g}' for c, v, _ in verdict.violations),
               'position': ','.join(f'{x:.5f}' for x in P), 'speed': f'{speed:.5f}',
               'samples': str(self.samples)}

@@ -78,7 +78,7 @@ def test_transient_fault_stop_is_reset_only_after_safe_time(domain_id):
     been safe long enough the reset is accepted and the driver releases."""
     overrides = {'/**': {'control_rate': 500.0}, 'cdlr_driver': {'clock_mode': 'wall', 'heartbeat_timeout': 0.5},
                  'cdlr_fsmva': {'lockstep': False, 'use_sim_time': False, **HOLD},
-                 'cdlr_safety_supervisor': {'reset_min_safe_time': 0.5, 'use_sim_time': False,
+                 'cdlr_safety_supervisor': {'reset_min_safe_time': 0.5, 'use_sim_time': False, 'lockstep': False,
                                             'sync_mode': 'latest'}}
     with GraphRun(domain_id, 'e1_variable.yaml', overrides, topics=TOPICS, latched_topics=LATCHED) as g:
         assert g.spin_until(lambda: len(g.messages[rc.SAFETY_INDEX]) > 200, 60), g.logs()
@@ -107,7 +107,7 @@ def test_loss_of_motor_commands_brakes_within_the_timeout(domain_id):
     overrides = {'/**': {'control_rate': 500.0}, 'cdlr_driver': {'clock_mode': 'wall', 'command_timeout_periods': 25,
                                  'heartbeat_timeout': 0.5},
                  'cdlr_fsmva': {'lockstep': False, 'use_sim_time': False, **HOLD},
-                 'cdlr_safety_supervisor': {'use_sim_time': False, 'sync_mode': 'latest'}}
+                 'cdlr_safety_supervisor': {'use_sim_time': False, 'sync_mode': 'latest', 'lockstep': False}}
     topics = {**TOPICS, rc.DRIVER_DIAGNOSTICS: DiagnosticArray, rc.MOTOR_COMMAND: JointState}
     with GraphRun(domain_id, 'e1_variable.yaml', overrides, topics=topics, latched_topics=LATCHED) as g:
         assert g.spin_until(lambda: len(g.messages[rc.MOTOR_COMMAND]) > 500, 60), g.logs()

@@ -32,3 +32,4 @@ cdlr_fsmva:
 cdlr_safety_supervisor:
   ros__parameters:
     use_sim_time: true
+    lockstep: true                     # evaluate every sample (deterministic runs)
