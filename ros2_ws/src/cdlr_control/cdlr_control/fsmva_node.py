@@ -25,12 +25,11 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64
 
 from cdlr_sim import ros_common as rc
-from cdlr_sim.config import ConfigError, load_config
 
 from .controller import FsmvaController
 
 NODE_PARAMS = [
-    rc.Param('robot_config', '', 'robot YAML file (empty: the packaged default)'),
+    *rc.ROBOT_PARAMS,
     rc.Param('lockstep', False, 'deterministic lockstep: wait for the S_index of the previous sample'),
     rc.Param('wait_for_index', True, 'lockstep: wait for S_index at all (false when running without supervisor)'),
     rc.Param('sync_mode', 'exact', 'exact: pair encoders and tensions with equal stamps; latest',
@@ -57,10 +56,7 @@ class FsmvaNode(Node):
         super().__init__('cdlr_fsmva')
         p = rc.declare_parameters(self, NODE_PARAMS)
         self.p = p
-        try:
-            self.config = load_config(p['robot_config'] or None)
-        except ConfigError as exc:
-            raise rc.ParameterError(f"parameter 'robot_config': {exc}") from None
+        self.config = rc.load_robot_config(p)
         # declare every controller parameter with the library's default
         probe = FsmvaController(self.config)
         defaults = probe.get_parameters()

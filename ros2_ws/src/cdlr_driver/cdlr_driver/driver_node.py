@@ -30,7 +30,6 @@ from std_msgs.msg import Bool, Float64, Float64MultiArray
 from std_srvs.srv import Trigger
 
 from cdlr_sim import ros_common as rc
-from cdlr_sim.config import ConfigError, load_config
 from cdlr_sim.patient import make_patient
 from cdlr_sim.plant import Plant
 from cdlr_sim.sensors import SensorSuite, ideal_sensor_config
@@ -39,7 +38,7 @@ from .brake import BrakeLatch
 from .stats import LatencyStats
 
 PARAMS = [
-    rc.Param('robot_config', '', 'robot YAML file (empty: the packaged default)'),
+    *rc.ROBOT_PARAMS,
     rc.Param('clock_mode', 'wall', 'wall: real time; sim: publish /clock', choices=('wall', 'sim')),
     rc.Param('lockstep', True, 'sim mode: advance only when the command for the last sample arrived'),
     rc.Param('realtime_factor', 1.0, 'sim mode without lockstep: simulated s per wall s (0 = as fast as possible)',
@@ -50,7 +49,7 @@ PARAMS = [
     rc.Param('substep', 2.0e-4, 'plant integrator substep (s)', lo=1e-6, hi=1e-2),
     rc.Param('seed', 0, 'seed of every sensor noise source', lo=0, hi=2 ** 31 - 1),
     rc.Param('sensor_noise', True, 'false: ideal sensors (no noise, no dropouts; quantisation kept)'),
-    rc.Param('initial_position', [0.25, 0.84, 0.38], 'start pose of P (m); the plant starts at rest there'),
+    rc.Param('initial_position', [0.25, 0.84, 0.37992], 'start pose of P (m); the plant starts at rest there'),
     rc.Param('servo_velocity_gain', 1.2, 'drive velocity-loop gain (N m s/rad) on the command velocity reference',
              lo=0.0, hi=100.0),
     rc.Param('command_timeout_periods', 20, 'brake when no valid command for this many control periods',
@@ -59,7 +58,7 @@ PARAMS = [
              lo=0.0, hi=60.0),
     rc.Param('brake_on_index_below', 0.01, 'brake when the heartbeat S_index is below this; <= 0 disables',
              lo=-1.0, hi=1.0),
-    rc.Param('lockstep_wait_timeout', 0.5, 'lockstep: wall seconds to wait for a command before stepping without',
+    rc.Param('lockstep_wait_timeout', 0.5, 'lockstep: wall seconds to wait for the command and heartbeat of a sample before braking',
              lo=0.001, hi=600.0),
     rc.Param('wait_for_peers', True, 'lockstep: start stepping only once controller and supervisor are connected'),
     rc.Param('min_sensor_subscribers', 2, 'lockstep: start once this many nodes subscribe to encoders and tensions '
@@ -82,10 +81,7 @@ class DriverNode(Node):
         p = rc.declare_parameters(self, PARAMS)
         rc.install_parameter_guard(self, PARAMS)
         self.p = p
-        try:
-            self.config = load_config(p['robot_config'] or None)
-        except ConfigError as exc:
-            raise rc.ParameterError(f"parameter 'robot_config': {exc}") from None
+        self.config = rc.load_robot_config(p)
         self.sim = p['clock_mode'] == 'sim'
         self.lockstep = self.sim and p['lockstep']
         self.dt_ns = int(round(1e9 / p['control_rate']))

@@ -21,7 +21,6 @@ from std_msgs.msg import Bool, Float64
 from std_srvs.srv import Trigger
 
 from cdlr_sim import ros_common as rc
-from cdlr_sim.config import ConfigError, load_config
 from cdlr_sim.kinematics import EncoderPoseEstimator, Kinematics, KinematicsError
 
 from .index import SafetyEvaluator
@@ -31,8 +30,8 @@ FACTORS = ('index', 's_struc', 'f_v', 'phi_TP', 'phi_T', 'phi_KP', 'phi_K', 'phi
            't_min_p', 't_max_p', 'sigma_min', 'sigma_max')
 
 PARAMS = [
-    rc.Param('robot_config', '', 'robot YAML file (empty: the packaged default)'),
-    rc.Param('initial_position', [0.25, 0.84, 0.38], 'start pose of P (m): first guess of the encoder kinematics'),
+    *rc.ROBOT_PARAMS,
+    rc.Param('initial_position', [0.25, 0.84, 0.37992], 'start pose of P (m): first guess of the encoder kinematics'),
     rc.Param('lockstep', False, 'lockstep simulation: evaluate every sample (else only the newest)'),
     rc.Param('sync_mode', 'exact', 'exact: pair encoders and tensions with equal stamps; latest: use latest tensions',
              choices=('exact', 'latest')),
@@ -56,10 +55,7 @@ class SupervisorNode(Node):
         p = rc.declare_parameters(self, PARAMS)
         rc.install_parameter_guard(self, PARAMS)
         self.p = p
-        try:
-            self.config = load_config(p['robot_config'] or None)
-        except ConfigError as exc:
-            raise rc.ParameterError(f"parameter 'robot_config': {exc}") from None
+        self.config = rc.load_robot_config(p)
         # encoders read zero at the homing pose (cdlr_sim.kinematics.default_home), as in the driver
         self.pose = EncoderPoseEstimator(Kinematics(self.config), np.asarray(p['initial_position'], dtype=float))
         limits = SupervisorLimits(slack_threshold=p['slack_threshold'],

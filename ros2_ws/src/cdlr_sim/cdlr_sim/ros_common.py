@@ -129,6 +129,33 @@ class Param:
         return desc
 
 
+ROBOT_PARAMS = [
+    Param('robot_config', '', 'robot YAML file (empty: the packaged cdlr_sim/data/robot.yaml)'),
+    Param('robot_overrides', '', "YAML mapping merged over the robot file, e.g. '{elastic_element: {group: A}}'"),
+]
+
+
+def load_robot_config(values: dict):
+    """The robot configuration named by the robot_config/robot_overrides parameters.
+
+    Every node loads it the same way, so the three agree; errors name the parameter.
+    """
+    import yaml
+
+    from .config import ConfigError, load_config
+    try:
+        overrides = yaml.safe_load(values['robot_overrides']) if values['robot_overrides'] else None
+    except yaml.YAMLError as exc:
+        raise ParameterError(f"parameter 'robot_overrides': not valid YAML: {exc}") from None
+    if overrides is not None and not isinstance(overrides, dict):
+        raise ParameterError(f"parameter 'robot_overrides' = {values['robot_overrides']!r}: expected a mapping")
+    try:
+        return load_config(values['robot_config'] or None, overrides)
+    except ConfigError as exc:
+        name = 'robot_overrides' if overrides else 'robot_config'
+        raise ParameterError(f"parameter '{name}': {exc}") from None
+
+
 def declare_parameters(node, params: Iterable[Param]) -> dict[str, Any]:
     """Declare and validate parameters; returns name -> validated value.
 

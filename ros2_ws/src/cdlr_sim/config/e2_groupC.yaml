@@ -1,0 +1,29 @@
+# Experiment E2 (BM-CDLR paper): line and circles at Z = 0.5 m around (0.25, 0.84),
+# elastic-element group C, 10 kg end-effector with a 1.2 kg disturbance mass,
+# no patient force, no admittance; lockstep simulated time.
+graph:
+  duration: 50.0
+
+/**:
+  ros__parameters:
+    control_rate: 1000.0
+    initial_position: [0.25, 0.84, 0.5]        # E2 starts at the centre
+    robot_overrides: '{elastic_element: {group: C}, end_effector: {disturbance_mass: 1.2}}'
+
+cdlr_driver:
+  ros__parameters:
+    clock_mode: sim
+    lockstep: true
+    seed: 2
+
+cdlr_fsmva:
+  ros__parameters:
+    use_sim_time: true
+    lockstep: true
+    trajectory: e2
+    admittance: none
+
+cdlr_safety_supervisor:
+  ros__parameters:
+    use_sim_time: true
+    lockstep: true
