@@ -24,6 +24,7 @@ setup(
             'driver = cdlr_driver.driver_node:main',
             'record = cdlr_driver.bag.record_cli:main',
             'play = cdlr_driver.bag.play_cli:main',
+            'bag_recover = cdlr_driver.bag.recover:main',
         ],
     },
 )

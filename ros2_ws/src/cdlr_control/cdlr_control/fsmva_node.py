@@ -157,24 +157,24 @@ class FsmvaNode(Node):
 
     # ---- inputs ------------------------------------------------------------
     def on_encoders(self, msg: JointState):
-        if list(msg.name) != list(rc.MOTOR_NAMES) or len(msg.position) != 4 or len(msg.velocity) != 4 \
+        if not rc.joint_state_shape_ok(msg, rc.MOTOR_NAMES, 'position', 'velocity') \
                 or not (rc.all_finite(msg.position) and rc.all_finite(msg.velocity)):
             self.rejected['encoders'] += 1
             return
         self.sync.push_primary(msg)
 
     def on_tensions(self, msg: JointState):
-        if list(msg.name) != list(rc.CABLE_NAMES) or len(msg.effort) != 4 or not rc.all_finite(msg.effort):
+        if not rc.joint_state_shape_ok(msg, rc.CABLE_NAMES, 'effort') or not rc.all_finite(msg.effort):
             self.rejected['tensions'] += 1
             return
         self.sync.push_secondary(msg)
 
     def on_tracker(self, msg: PointStamped):
-        v = (msg.point.x, msg.point.y, msg.point.z)
-        if msg.header.frame_id != rc.BASE_FRAME or not rc.all_finite(v):
+        sample = rc.tracker_point(msg)
+        if sample is None:
             self.rejected['optical_position'] += 1
             return
-        self.tracker_buf.append((rc.stamp_to_ns(msg.header.stamp) * 1e-9, np.array(v)))
+        self.tracker_buf.append(sample)
 
     def on_index(self, msg: Float64):
         if not (math.isfinite(msg.data) and 0.0 <= msg.data <= 1.0):

@@ -19,7 +19,6 @@ import time
 from dataclasses import replace
 
 import numpy as np
-import rclpy
 import yaml
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PointStamped, WrenchStamped
@@ -171,7 +170,7 @@ class DriverNode(Node):
         if list(msg.name) != list(rc.MOTOR_NAMES):
             self.rejected['command_names'] += 1
             return
-        if len(msg.effort) != 4 or len(msg.velocity) not in (0, 4):
+        if not rc.joint_state_shape_ok(msg, rc.MOTOR_NAMES, 'effort') or len(msg.velocity) not in (0, 4):
             self.rejected['command_size'] += 1
             return
         if not (rc.all_finite(msg.effort) and rc.all_finite(msg.velocity)):

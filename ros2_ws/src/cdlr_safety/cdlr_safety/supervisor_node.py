@@ -98,7 +98,8 @@ class SupervisorNode(Node):
 
     # ---- inputs ------------------------------------------------------------
     def on_encoders(self, msg: JointState):
-        if list(msg.name) != list(rc.MOTOR_NAMES) or len(msg.position) != 4 or len(msg.velocity) != 4:
+        # NaN values pass on to the rules: a broken sensor is a stop, not a dropped message
+        if not rc.joint_state_shape_ok(msg, rc.MOTOR_NAMES, 'position', 'velocity'):
             self.rejected['encoders'] += 1
             return
         self.last_rx['encoders'] = time.monotonic()
@@ -106,7 +107,7 @@ class SupervisorNode(Node):
         self.sync.push_primary(msg)
 
     def on_tensions(self, msg: JointState):
-        if list(msg.name) != list(rc.CABLE_NAMES) or len(msg.effort) != 4:
+        if not rc.joint_state_shape_ok(msg, rc.CABLE_NAMES, 'effort'):
             self.rejected['tensions'] += 1
             return
         self.last_rx['tensions'] = time.monotonic()
@@ -114,12 +115,11 @@ class SupervisorNode(Node):
         self.sync.push_secondary(msg)
 
     def on_tracker(self, msg: PointStamped):
-        v = (msg.point.x, msg.point.y, msg.point.z)
-        if msg.header.frame_id != rc.BASE_FRAME or not rc.all_finite(v):
+        sample = rc.tracker_point(msg)
+        if sample is None:
             self.rejected['optical_position'] += 1
             return
-        self.tracker_P = np.array(v)
-        self.tracker_time = rc.stamp_to_ns(msg.header.stamp) * 1e-9
+        self.tracker_time, self.tracker_P = sample
 
     def on_sample(self, enc: JointState, ten: JointState):
         t = rc.stamp_to_ns(enc.header.stamp) * 1e-9

@@ -78,7 +78,7 @@ def test_transient_fault_stop_is_reset_only_after_safe_time(domain_id):
     been safe long enough the reset is accepted and the driver releases."""
     overrides = {'/**': {'control_rate': 500.0}, 'cdlr_driver': {'clock_mode': 'wall', 'heartbeat_timeout': 0.5},
                  'cdlr_fsmva': {'lockstep': False, 'use_sim_time': False, **HOLD},
-                 'cdlr_safety_supervisor': {'reset_min_safe_time': 0.5, 'use_sim_time': False, 'lockstep': False,
+                 'cdlr_safety_supervisor': {'reset_min_safe_time': 4.0, 'use_sim_time': False, 'lockstep': False,
                                             'sync_mode': 'latest'}}
     with GraphRun(domain_id, 'e1_variable.yaml', overrides, topics=TOPICS, latched_topics=LATCHED) as g:
         assert g.spin_until(lambda: len(g.messages[rc.SAFETY_INDEX]) > 200, 60), g.logs()
@@ -96,7 +96,8 @@ def test_transient_fault_stop_is_reset_only_after_safe_time(domain_id):
         assert last_safety_kv(g)['stop_condition'] == 'non_finite_input'
         response = g.call(Trigger, rc.SAFETY_RESET)
         assert not response.success, response.message      # not safe for long enough yet
-        g.spin_for(1.0)
+        assert 'required' in response.message, response.message
+        g.spin_for(4.5)
         response = g.call(Trigger, rc.SAFETY_RESET)
         assert response.success, response.message
         assert g.spin_until(lambda: latest(g, rc.ESTOP) is False, 10)

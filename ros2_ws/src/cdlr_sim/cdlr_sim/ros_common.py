@@ -242,6 +242,20 @@ def make_executor(context=None):
     return rclpy.executors.SingleThreadedExecutor(context=context)
 
 
+def joint_state_shape_ok(msg, names, *fields: str) -> bool:
+    """Names exactly as documented and every listed field one value per joint."""
+    return list(msg.name) == list(names) and all(len(getattr(msg, f)) == len(names) for f in fields)
+
+
+def tracker_point(msg):
+    """(t_meas, P) of an optical-tracker message, or None if its frame or values are invalid."""
+    v = (msg.point.x, msg.point.y, msg.point.z)
+    if msg.header.frame_id != BASE_FRAME or not all_finite(v):
+        return None
+    import numpy as np
+    return stamp_to_ns(msg.header.stamp) * 1e-9, np.array(v)
+
+
 def run_node(program: str, make_node: Callable[[], Any], argv: list[str] | None = None,
              executor_factory: Callable[[], Any] | None = None) -> int:
     """Standard main(): init, build the node, spin, shut down cleanly.

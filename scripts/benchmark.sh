@@ -1,0 +1,15 @@
+#!/usr/bin/env bash
+# All benchmarks, one command: library costs (S_index, batch, workspace scan),
+# plant speed, and the running graph (rate/jitter/latency, e-stop latency,
+# lockstep speed). `--quick` for a short smoke run. Results: results/*.json
+set -euo pipefail
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+bash "$ROOT/scripts/bootstrap.sh"
+# shellcheck disable=SC1091
+. "$ROOT/scripts/env.sh"
+export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+mkdir -p "$ROOT/results"
+quick=""; [ "${1:-}" = "--quick" ] && quick="--quick"
+echo "== safety library"; python -m cdlr_safety.benchmark $quick --json "$ROOT/results/safety_benchmark.json"
+echo "== plant";          python -m cdlr_sim.plant_benchmark --json > "$ROOT/results/plant_benchmark.json"; python -m cdlr_sim.plant_benchmark
+echo "== node graph";     python -m cdlr_sim.graph_benchmark $quick --json "$ROOT/results/graph_benchmark.json"
