@@ -35,7 +35,7 @@ GRAPH_DEFAULTS = {
     'duration': 0.0,          # simulated seconds (sim clock) or wall seconds; 0 = until Ctrl-C
     'nodes': ['supervisor', 'controller', 'driver'],
     'record': '',             # bag directory ('' = no recording)
-    'record_args': [],        # extra arguments of `ros2 run cdlr_driver record`
+    'record_args': ['-e', '^/cdlr/', '--compression', 'zstd'],   # arguments of `ros2 run cdlr_driver record`
     'startup_timeout': 60.0,  # wall s for the graph to start stepping
     'wall_timeout': 0.0,      # wall s for the whole run (0 = 20x duration + 60)
     'summary_json': '',       # write the summary here
