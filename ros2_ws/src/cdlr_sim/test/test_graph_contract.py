@@ -128,3 +128,17 @@ def test_bad_robot_config_file_is_named(domain_id, tmp_path):
     code = proc.proc.wait(timeout=30)
     out = proc.output()
     assert code == 2 and 'robot_config' in out and str(bad) in out, out
+
+
+def test_readme_documents_every_node_parameter():
+    from cdlr_control.controller import FsmvaController
+    from cdlr_control.fsmva_node import NODE_PARAMS
+    from cdlr_driver.driver_node import PARAMS as DRIVER
+    from cdlr_safety.supervisor_node import PARAMS as SUPERVISOR
+    from cdlr_sim.config import default_config
+    with open(os.path.join(ROOT, 'README.md'), encoding='utf-8') as f:
+        text = f.read()
+    names = [p.name for p in DRIVER + SUPERVISOR + NODE_PARAMS]
+    names += list(FsmvaController(default_config()).get_parameters())
+    missing = [n for n in names if f'`{n}`' not in text]
+    assert not missing, f'README parameter tables lack {missing}'
