@@ -8,12 +8,15 @@
   <license>Apache-2.0</license>
   <exec_depend>cdlr_sim</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
+  <!-- bag/: mcap, zstandard, lz4 have no rosdep keys; pip install them (README, "On a normal ROS 2 Jazzy install") -->
   <test_depend>python3-pytest</test_depend>
 
   <export>
