@@ -19,8 +19,8 @@ pytestmark = [pytest.mark.integration, pytest.mark.timeout(120)]
 ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), '..', '..', '..', '..'))
 
 EXECUTABLES = [('cdlr_driver', 'driver'), ('cdlr_control', 'fsmva'), ('cdlr_safety', 'supervisor'),
-               ('cdlr_sim', 'graph'), ('cdlr_safety', 'safety_analysis'), ('cdlr_driver', 'record'),
-               ('cdlr_driver', 'play')]
+               ('cdlr_sim', 'graph'), ('cdlr_sim', 'patient'), ('cdlr_safety', 'safety_analysis'),
+               ('cdlr_driver', 'record'), ('cdlr_driver', 'play'), ('cdlr_driver', 'bag_recover')]
 
 STD_PUBS = {('/rosout', 'rcl_interfaces/msg/Log'), ('/parameter_events', 'rcl_interfaces/msg/ParameterEvent')}
 STD_SUBS = {('/parameter_events', 'rcl_interfaces/msg/ParameterEvent')}
@@ -40,7 +40,8 @@ def readme_topics():
     return rows
 
 
-NODE_NAMES = {'driver': 'cdlr_driver', 'fsmva': 'cdlr_fsmva', 'supervisor': 'cdlr_safety_supervisor'}
+NODE_NAMES = {'driver': 'cdlr_driver', 'fsmva': 'cdlr_fsmva', 'supervisor': 'cdlr_safety_supervisor',
+              'patient': 'cdlr_patient'}
 
 
 def expected(node_key, sim_clock=False):
@@ -75,6 +76,7 @@ def test_readme_topic_table_is_complete():
                                'heartbeat_timeout': 0.0}),
     ('fsmva', 'cdlr_control', {}),
     ('supervisor', 'cdlr_safety', {}),
+    ('patient', 'cdlr_sim', {}),
 ])
 def test_node_advertises_exactly_the_documented_topics(domain_id, node_key, package, params):
     proc = NodeProcess(package, node_key, domain_id, params=params)
