@@ -25,6 +25,7 @@ setup(
         'console_scripts': [
             'patient = cdlr_sim.patient_node:main',
             'graph = cdlr_sim.graph_launcher:main',
+            'experiments = cdlr_sim.experiments.runner:main',
         ],
     },
 )
