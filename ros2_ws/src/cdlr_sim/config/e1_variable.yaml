@@ -16,6 +16,7 @@ cdlr_driver:
   ros__parameters:
     clock_mode: sim
     lockstep: true
+    lockstep_wait_timeout: 2.0         # wall s to wait for a command/heartbeat before braking
     seed: 1
     sensor_noise: true
     patient_type: constant             # E1: constant 10 N downward at the ankle:
@@ -33,3 +34,4 @@ cdlr_safety_supervisor:
   ros__parameters:
     use_sim_time: true
     lockstep: true                     # evaluate every sample (deterministic runs)
+    sensor_timeout: 2.0                # wall s: lockstep time can pause on a loaded machine

@@ -14,6 +14,7 @@ cdlr_driver:
   ros__parameters:
     clock_mode: sim
     lockstep: true
+    lockstep_wait_timeout: 2.0         # wall s to wait for a command/heartbeat before braking
     seed: 2
 
 cdlr_fsmva:
@@ -27,3 +28,4 @@ cdlr_safety_supervisor:
   ros__parameters:
     use_sim_time: true
     lockstep: true
+    sensor_timeout: 2.0                # wall s: lockstep time can pause on a loaded machine
