@@ -22,6 +22,7 @@ setup(
     entry_points={
         'console_scripts': [
             'fsmva = cdlr_control.fsmva_node:main',
+            'robustness_sweep = cdlr_control.sweep:main',
         ],
     },
 )

@@ -23,6 +23,7 @@ setup(
         'console_scripts': [
             'supervisor = cdlr_safety.supervisor_node:main',
             'safety_analysis = cdlr_safety.analysis_cli:main',
+            'safety_maps = cdlr_safety.maps_cli:main',
         ],
     },
 )

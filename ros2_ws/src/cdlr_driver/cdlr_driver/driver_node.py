@@ -34,6 +34,7 @@ from cdlr_sim.plant import Plant
 from cdlr_sim.sensors import SensorSuite, ideal_sensor_config
 
 from .brake import BrakeLatch
+from .faults import NAN_TARGETS, FaultModel
 from .stats import LatencyStats
 
 PARAMS = [
@@ -71,14 +72,29 @@ PARAMS = [
     rc.Param('duration', 0.0, 'stop after this much simulated time (s); 0 = run until SIGINT', lo=0.0, hi=1e7),
     rc.Param('stats_file', '', 'write timing statistics (JSON) here at shutdown'),
     rc.Param('diagnostics_rate', 10.0, 'driver diagnostics rate (Hz)', lo=0.1, hi=100.0),
+    rc.Param('command_reject_factor', 2.0, 'reject a torque command above this x the motor torque limit '
+             '(garbage); between 1x and this it is saturated by the drive and counted', lo=1.0, hi=1e6),
+    rc.Param('command_velocity_max', 200.0, 'reject a command whose drum velocity reference exceeds this (rad/s)',
+             lo=0.0, hi=1e6, lo_open=True),
+    # fault injection (docs/faults.md); all dynamic
+    rc.Param('fault.cable_break', 0, 'fault injection: 1..4 breaks that cable (0 = none)', lo=0, hi=4, dynamic=True),
+    rc.Param('fault.tracker_occlusion', False, 'fault injection: no optical tracker messages', dynamic=True),
+    rc.Param('fault.tracker_freeze', False, 'fault injection: the tracker repeats its last value', dynamic=True),
+    rc.Param('fault.encoder_freeze', False, 'fault injection: published encoder values stop changing',
+             dynamic=True),
+    rc.Param('fault.nan_burst', '', 'fault injection: NaN values on this sensor topic for fault.nan_burst_duration',
+             choices=NAN_TARGETS, dynamic=True),
+    rc.Param('fault.nan_burst_duration', 0.05, 'fault injection: NaN burst length (sensor s)', lo=0.001, hi=600.0,
+             dynamic=True),
 ]
+FAULT_PREFIX = 'fault.'
 
 
 class DriverNode(Node):
     def __init__(self):
         super().__init__('cdlr_driver')
         p = rc.declare_parameters(self, PARAMS)
-        rc.install_parameter_guard(self, PARAMS)
+        rc.install_parameter_guard(self, PARAMS, on_change=self._on_parameters)
         self.p = p
         self.config = rc.load_robot_config(p)
         self.sim = p['clock_mode'] == 'sim'
@@ -110,7 +126,15 @@ class DriverNode(Node):
         self.last_cmd_step = 0            # step index when the last valid command arrived
         self.have_command = False
         self.rejected = {'command_nonfinite': 0, 'command_size': 0, 'command_names': 0,
-                         'patient_force': 0, 'late_command': 0}
+                         'command_out_of_range': 0, 'patient_force': 0, 'late_command': 0}
+        self.saturated_commands = 0       # accepted, but above the motor limit (the drive saturates them)
+        self.tau_max = float(self.config.motor_torque_limit)
+        self.faults = FaultModel()
+        for k, v in p.items():
+            if k.startswith(FAULT_PREFIX) and k != FAULT_PREFIX + 'nan_burst' and v:
+                self.faults.set(k[len(FAULT_PREFIX):], v, 0.0, self.plant)
+        if p[FAULT_PREFIX + 'nan_burst']:
+            self.faults.set('nan_burst', p[FAULT_PREFIX + 'nan_burst'], 0.0, self.plant)
         self.heartbeat_count = 0
         self.last_heartbeat_wall = None
         self.last_index = math.nan
@@ -176,6 +200,10 @@ class DriverNode(Node):
         if not (rc.all_finite(msg.effort) and rc.all_finite(msg.velocity)):
             self.rejected['command_nonfinite'] += 1
             return
+        if not self._torque_ok(msg.effort) or \
+                any(abs(v) > self.p['command_velocity_max'] for v in msg.velocity):
+            self.rejected['command_out_of_range'] += 1
+            return
         self._accept(np.array(msg.effort), np.array(msg.velocity) if len(msg.velocity) else None,
                      rc.stamp_to_ns(msg.header.stamp))
 
@@ -186,7 +214,29 @@ class DriverNode(Node):
         if not rc.all_finite(msg.data):
             self.rejected['command_nonfinite'] += 1
             return
+        if not self._torque_ok(msg.data):
+            self.rejected['command_out_of_range'] += 1
+            return
         self._accept(np.array(msg.data), None, None)
+
+    def _torque_ok(self, torque) -> bool:
+        peak = max(abs(v) for v in torque)
+        if peak > self.p['command_reject_factor'] * self.tau_max:
+            return False
+        if peak > self.tau_max:
+            self.saturated_commands += 1
+        return True
+
+    def _on_parameters(self, changes):
+        """Run-time changes of the (validated) dynamic fault.* parameters."""
+        t = self._t_seconds()
+        for name, value in changes.items():
+            if name.startswith(FAULT_PREFIX):
+                self.faults.set(name[len(FAULT_PREFIX):], value, t, self.plant)
+                self.p[name] = value
+                self.stats.mark(f'fault_{name[len(FAULT_PREFIX):]}_wall_ns', time.time_ns())
+                self.stats.counters.setdefault(f'fault_{name[len(FAULT_PREFIX):]}_sim_t', t)
+                self.get_logger().warning(f'FAULT injected: {name} = {value!r} at t={t:.4f} s')
 
     def _accept(self, torque, velocity, stamp_ns):
         if self.lockstep and stamp_ns is not None and stamp_ns < self.cmd_stamp_ns:
@@ -301,7 +351,7 @@ class DriverNode(Node):
             self.pub_clock.publish(Clock(clock=stamp))
         # the tracker is published first: it refers to an earlier instant
         self.sensors.tracker.push(t, st.P)
-        for t_meas, P_meas in self.sensors.tracker.pop_due(t):
+        for t_meas, P_meas in self.faults.tracker(self.sensors.tracker.pop_due(t), t):
             m = PointStamped()
             m.header.frame_id = rc.BASE_FRAME
             rc.ns_to_stamp(self.t0_ns + int(round(t_meas * 1e9)), m.header.stamp)
@@ -311,9 +361,10 @@ class DriverNode(Node):
             ten = JointState()
             ten.header.stamp = stamp
             ten.name = list(rc.CABLE_NAMES)
-            ten.effort = [float(v) for v in self.sensors.load_cells.sample(t, self.plant.tensions)]
+            ten.effort = [float(v) for v in
+                          self.faults.tensions(self.sensors.load_cells.sample(t, self.plant.tensions), t)]
             self.pub_ten.publish(ten)
-        theta_q, omega_est = self.sensors.encoders.sample(t, st.theta)
+        theta_q, omega_est = self.faults.encoders(*self.sensors.encoders.sample(t, st.theta), t)
         enc = JointState()
         enc.header.stamp = stamp
         enc.name = list(rc.MOTOR_NAMES)
@@ -412,20 +463,29 @@ class DriverNode(Node):
         self.publish_sensors()
         timeout = self.p['lockstep_wait_timeout']
         need_heartbeat = self.p['heartbeat_timeout'] > 0
+        silent = set()
         while not should_stop() and not self.finished:
             deadline = time.monotonic() + timeout
             # wait for the command computed from this sample and its heartbeat
             while not should_stop():
-                cmd_ok = self.cmd_stamp_ns >= self.sample_stamp_ns
-                hb_ok = (not need_heartbeat) or self.heartbeat_count > self.step_index
+                # once stopped, a peer that has proven silent is not waited for again: its input is
+                # ignored under the brake anyway, and the plant (drums locked) goes on being simulated
+                if not self.brake.stopped:
+                    silent.clear()
+                cmd_ok = self.cmd_stamp_ns >= self.sample_stamp_ns or 'command' in silent
+                hb_ok = (not need_heartbeat) or self.heartbeat_count > self.step_index or 'heartbeat' in silent
                 if cmd_ok and hb_ok:
                     break
                 if time.monotonic() > deadline:
                     # a silent peer in lockstep is a stop, not a slow-down
+                    self.stats.counters['lockstep_wait_timeouts'] = \
+                        self.stats.counters.get('lockstep_wait_timeouts', 0) + 1
                     if not cmd_ok:
                         self._engage('command_timeout', timeout)
+                        silent.add('command')
                     if not hb_ok:
                         self._engage('heartbeat_timeout', timeout)
+                        silent.add('heartbeat')
                     break
                 executor.spin_once(timeout_sec=0.01)
             # pick up an e-stop published together with the heartbeat
@@ -458,6 +518,8 @@ class DriverNode(Node):
             'last_s_index': f'{self.last_index:.6g}',
         }
         values.update({f'rejected_{k}': str(v) for k, v in self.rejected.items()})
+        values['saturated_commands'] = str(self.saturated_commands)
+        values['faults_active'] = ','.join(self.faults.active())
         values.update(self.stats.summary_strings())
         st.values = [KeyValue(key=k, value=v) for k, v in values.items()]
         arr = DiagnosticArray()
@@ -471,7 +533,8 @@ class DriverNode(Node):
         if path:
             report = self.stats.report()
             report.update({'steps': self.step_index, 'sim_time': self._t_seconds(),
-                           'brake': self.brake.snapshot(), 'rejected': dict(self.rejected)})
+                           'brake': self.brake.snapshot(), 'rejected': dict(self.rejected),
+                           'saturated_commands': self.saturated_commands})
             with open(path, 'w', encoding='utf-8') as f:
                 json.dump(report, f, indent=1)
 

@@ -7,6 +7,7 @@ be unit-tested fast.
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -18,7 +19,8 @@ from cdlr_sim.config import RobotConfig
 class SupervisorLimits:
     """Hard limits checked besides the index (any one latches a stop)."""
     slack_threshold: float = 1.0          # N; below it a cable counts as slack
-    tracker_disagreement: float = 0.02    # m; |P_tracker - P_encoders|
+    tracker_disagreement: float = 0.005   # m; |P_tracker(t_meas) - P_encoders(t_meas)| (latency compensated)
+    tracker_freeze_count: int = 20        # identical consecutive tracker samples = frozen tracker; 0 disables
     tracker_timeout: float = 0.25         # s without a tracker sample (sensor time)
     reset_min_safe_time: float = 1.0      # s the state must stay safe before a reset
     workspace_margin: float = 0.0         # m; shrinks the workspace box
@@ -26,7 +28,7 @@ class SupervisorLimits:
 
     def validate(self) -> None:
         for name in ('slack_threshold', 'tracker_disagreement', 'tracker_timeout',
-                     'reset_min_safe_time', 'workspace_margin', 'reset_hysteresis'):
+                     'reset_min_safe_time', 'workspace_margin', 'reset_hysteresis', 'tracker_freeze_count'):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise ValueError(f"parameter '{name}' = {v!r}: must be a finite number >= 0")
@@ -71,6 +73,41 @@ class SafetySupervisor:
         self.last_verdict: Verdict | None = None
         self.last_time = 0.0
         self.stale_streams: set[str] = set()
+        # encoder positions of the last ~0.2 s (sensor time), to compare the tracker at its own
+        # measurement instant: its latency (5 ms) times the speed would otherwise eat the bound
+        self._history: deque = deque(maxlen=256)
+        self.tracker_identical = 0          # consecutive tracker samples equal to the previous one
+        self._last_tracker = None
+        self._tracker_nonfinite = 0         # non-finite tracker samples since the last evaluation
+
+    def tracker_sample(self, t_meas: float, P) -> None:
+        """Feed one optical-tracker sample (for freeze and non-finite detection)."""
+        P = np.asarray(P, dtype=float)
+        if not np.all(np.isfinite(P)):
+            self._tracker_nonfinite += 1
+            return
+        if self._last_tracker is not None and np.array_equal(P, self._last_tracker):
+            self.tracker_identical += 1
+        else:
+            self.tracker_identical = 0
+        self._last_tracker = P
+
+    def encoder_position_at(self, t: float):
+        """Encoder-kinematics P at sensor time t (linear interpolation over the recent history)."""
+        h = self._history
+        if not h:
+            return None
+        if t >= h[-1][0]:
+            return h[-1][1]
+        if t <= h[0][0]:
+            return h[0][1]
+        for k in range(len(h) - 1, 0, -1):
+            t0, P0 = h[k - 1]
+            if t0 <= t:
+                t1, P1 = h[k]
+                a = (t - t0) / (t1 - t0) if t1 > t0 else 1.0
+                return P0 + a * (P1 - P0)
+        return h[0][1]
 
     @property
     def latched(self) -> bool:
@@ -88,9 +125,6 @@ class SafetySupervisor:
         else:
             ev = self.evaluator.evaluate(P, T, speed)
             index = float(ev.index)
-            if not index >= self.config.estop_threshold:
-                reason = getattr(ev, 'reason', '') or ''
-                violations.append(('index_below_threshold', index, str(reason)))
             t_max = float(T.max())
             if t_max > self.config.tension_max:
                 violations.append(('over_tension', t_max, f'cable_{int(T.argmax()) + 1}'))
@@ -102,10 +136,26 @@ class SafetySupervisor:
             if np.any(P < self.box_lo) or np.any(P > self.box_hi):
                 violations.append(('outside_workspace', float(np.max(np.maximum(self.box_lo - P, P - self.box_hi))),
                                    f'P = {np.round(P, 4).tolist()}'))
+            # the hard limits first: the stop record names the root cause (a slack cable also zeroes the index)
+            if not index >= self.config.estop_threshold:
+                reason = getattr(ev, 'reason', '') or ''
+                violations.append(('index_below_threshold', index, str(reason)))
+        if np.all(np.isfinite(P)):
+            self._history.append((t, P.copy()))
+        if self._tracker_nonfinite:
+            violations.append(('non_finite_input', math.nan, 'NaN or infinite optical tracker value'))
+            self._tracker_nonfinite = 0
         if tracker_P is not None and np.all(np.isfinite(P)):
-            gap = float(np.linalg.norm(np.asarray(tracker_P, dtype=float) - P))
+            ref = P
+            if tracker_time is not None:
+                ref = self.encoder_position_at(tracker_time)
+            gap = float(np.linalg.norm(np.asarray(tracker_P, dtype=float) - ref))
             if not gap <= self.limits.tracker_disagreement:
                 violations.append(('tracker_disagreement', gap, 'optical tracker vs encoder kinematics'))
+        n_freeze = self.limits.tracker_freeze_count
+        if n_freeze > 0 and self.tracker_identical >= n_freeze:
+            violations.append(('tracker_freeze', float(self.tracker_identical),
+                               'consecutive identical optical tracker samples'))
         if tracker_time is not None and self.limits.tracker_timeout > 0:
             age = t - tracker_time
             if age > self.limits.tracker_timeout:

@@ -37,8 +37,10 @@ PARAMS = [
              choices=('exact', 'latest')),
     rc.Param('sensor_timeout', 0.1, 'stop when encoders or tensions are silent this long (wall s)', lo=0.001, hi=60.0),
     rc.Param('slack_threshold', 1.0, 'a measured tension below this is a slack cable (N)', lo=0.0, hi=1000.0),
-    rc.Param('tracker_disagreement', 0.02, 'stop when tracker and encoder positions differ by more (m)',
-             lo=0.0, hi=10.0),
+    rc.Param('tracker_disagreement', 0.005, 'stop when the tracker and the encoder kinematics at the tracker\'s '
+             'measurement time differ by more (m)', lo=0.0, hi=10.0),
+    rc.Param('tracker_freeze_count', 20, 'stop after this many consecutive identical tracker samples '
+             '(frozen tracker; noise makes real samples differ); 0 disables', lo=0, hi=100000),
     rc.Param('tracker_timeout', 0.25, 'stop when no tracker sample for this long (sensor s); 0 disables',
              lo=0.0, hi=60.0),
     rc.Param('reset_min_safe_time', 1.0, 'the state must be safe this long before a reset is accepted (s)',
@@ -61,6 +63,7 @@ class SupervisorNode(Node):
         limits = SupervisorLimits(slack_threshold=p['slack_threshold'],
                                   tracker_disagreement=p['tracker_disagreement'],
                                   tracker_timeout=p['tracker_timeout'],
+                                  tracker_freeze_count=p['tracker_freeze_count'],
                                   reset_min_safe_time=p['reset_min_safe_time'],
                                   reset_hysteresis=p['reset_hysteresis'])
         t0 = time.perf_counter()
@@ -118,8 +121,13 @@ class SupervisorNode(Node):
         sample = rc.tracker_point(msg)
         if sample is None:
             self.rejected['optical_position'] += 1
+            if msg.header.frame_id == rc.BASE_FRAME:
+                # right frame, NaN/inf value: a broken tracker is a stop, not only a dropped message
+                self.rules.tracker_sample(rc.stamp_to_ns(msg.header.stamp) * 1e-9,
+                                          (msg.point.x, msg.point.y, msg.point.z))
             return
         self.tracker_time, self.tracker_P = sample
+        self.rules.tracker_sample(*sample)
 
     def on_sample(self, enc: JointState, ten: JointState):
         t = rc.stamp_to_ns(enc.header.stamp) * 1e-9
@@ -177,7 +185,7 @@ class SupervisorNode(Node):
               'stop_wall_ns': str(self.stop_wall_ns) if self.rules.stop else '',
               'violations': ';'.join(f'{c}={v:.6g}' for c, v, _ in verdict.violations),
               'position': ','.join(f'{x:.5f}' for x in P), 'speed': f'{speed:.5f}',
-              'samples': str(self.samples)}
+              'samples': str(self.samples), 'tracker_identical': str(self.rules.tracker_identical)}
         ev = verdict.evaluation
         if ev is not None:
             for name in FACTORS:
