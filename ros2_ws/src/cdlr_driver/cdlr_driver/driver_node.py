@@ -19,7 +19,6 @@ import time
 from dataclasses import replace
 
 import numpy as np
-import yaml
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PointStamped, WrenchStamped
 from rclpy.node import Node
@@ -29,7 +28,6 @@ from std_msgs.msg import Bool, Float64, Float64MultiArray
 from std_srvs.srv import Trigger
 
 from cdlr_sim import ros_common as rc
-from cdlr_sim.patient import make_patient
 from cdlr_sim.plant import Plant
 from cdlr_sim.sensors import SensorSuite, ideal_sensor_config
 
@@ -116,7 +114,7 @@ class DriverNode(Node):
         if not p['sensor_noise']:
             sensor_cfg = ideal_sensor_config(sensor_cfg)
         self.sensors = SensorSuite(self.config, seed=p['seed'], sensors=sensor_cfg)
-        self.patient = self._make_patient(p)
+        self.patient = rc.patient_from_params(p)
         self.external_patient_force = np.zeros(3)
 
         # Command state: feed-forward torque, optional velocity reference.
@@ -165,22 +163,6 @@ class DriverNode(Node):
             f"driver ready: {p['clock_mode']} clock{' lockstep' if self.lockstep else ''}, "
             f"{p['control_rate']:.0f} Hz, substep {p['substep'] * 1e3:.2f} ms, tracker {tracker_rate:.0f} Hz, "
             f"elastic group {self.config.elastic_group_name}, start {P0.tolist()}")
-
-    @staticmethod
-    def _make_patient(p):
-        spec = {'type': p['patient_type'], 'start_time': p['patient_start_time']}
-        if p['patient_type'] == 'constant':
-            spec['force'] = p['patient_force']
-        elif p['patient_type'] == 'scripted':
-            try:
-                spec['segments'] = yaml.safe_load(p['patient_segments']) or []
-            except yaml.YAMLError as exc:
-                raise rc.ParameterError(f"parameter 'patient_segments': not valid YAML: {exc}") from None
-        try:
-            return make_patient(spec)
-        except ValueError as exc:
-            name = 'patient_segments' if p['patient_type'] == 'scripted' else 'patient_force'
-            raise rc.ParameterError(f"parameter '{name}': {exc}") from None
 
     def _check_start_pose(self, P0):
         lo = np.array([self.config.workspace_x[0], self.config.workspace_y[0], self.config.workspace_z[0]])

@@ -9,12 +9,10 @@ so with `use_sim_time` it follows the driver's /clock.
 from __future__ import annotations
 
 import numpy as np
-import yaml
 from geometry_msgs.msg import WrenchStamped
 from rclpy.node import Node
 
 from . import ros_common as rc
-from .patient import make_patient
 
 PARAMS = [
     rc.Param('patient_type', 'constant', 'force model', choices=('none', 'constant', 'scripted')),
@@ -30,19 +28,7 @@ class PatientNode(Node):
         super().__init__('cdlr_patient')
         p = rc.declare_parameters(self, PARAMS)
         rc.install_parameter_guard(self, PARAMS)
-        spec = {'type': p['patient_type'], 'start_time': p['patient_start_time']}
-        if p['patient_type'] == 'constant':
-            spec['force'] = p['patient_force']
-        elif p['patient_type'] == 'scripted':
-            try:
-                spec['segments'] = yaml.safe_load(p['patient_segments']) or []
-            except yaml.YAMLError as exc:
-                raise rc.ParameterError(f"parameter 'patient_segments': not valid YAML: {exc}") from None
-        try:
-            self.model = make_patient(spec)
-        except ValueError as exc:
-            raise rc.ParameterError(f"parameter 'patient_{'segments' if p['patient_type'] == 'scripted' else 'force'}'"
-                                    f': {exc}') from None
+        self.model = rc.patient_from_params(p)
         self.pub = self.create_publisher(WrenchStamped, rc.PATIENT_FORCE, rc.CONTROL_QOS)
         self.t0 = None
         self.create_timer(1.0 / p['rate'], self.tick)

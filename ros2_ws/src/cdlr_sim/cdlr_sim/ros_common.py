@@ -156,6 +156,27 @@ def load_robot_config(values: dict):
         raise ParameterError(f"parameter '{name}': {exc}") from None
 
 
+def patient_from_params(values: dict):
+    """A cdlr_sim.patient force model from the patient_* parameters (driver and patient node)."""
+    import yaml
+
+    from .patient import make_patient
+    kind = values['patient_type']
+    spec = {'type': kind, 'start_time': values['patient_start_time']}
+    if kind == 'constant':
+        spec['force'] = values['patient_force']
+    elif kind == 'scripted':
+        try:
+            spec['segments'] = yaml.safe_load(values['patient_segments']) or []
+        except yaml.YAMLError as exc:
+            raise ParameterError(f"parameter 'patient_segments': not valid YAML: {exc}") from None
+    try:
+        return make_patient(spec)
+    except ValueError as exc:
+        raise ParameterError(f"parameter '{'patient_segments' if kind == 'scripted' else 'patient_force'}': "
+                             f'{exc}') from None
+
+
 def declare_parameters(node, params: Iterable[Param]) -> dict[str, Any]:
     """Declare and validate parameters; returns name -> validated value.
 
