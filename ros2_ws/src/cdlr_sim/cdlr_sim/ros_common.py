@@ -285,7 +285,11 @@ def run_node(program: str, make_node: Callable[[], Any], argv: list[str] | None 
     prints one line naming it and exits 2 before anything is published.
     """
     argv = sys.argv if argv is None else argv
-    rclpy.init(args=argv, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+    try:
+        rclpy.init(args=argv, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+    except Exception as exc:          # e.g. an unparsable --ros-args -p override
+        print(f'{program}: invalid ROS arguments: {exc}', file=sys.stderr)
+        return 2
     stop = {'flag': False}
 
     def on_signal(signum, frame):
