@@ -54,6 +54,8 @@ from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 
+from cdlr_sim.cli import comma_list
+
 PROG = 'robustness_sweep'
 DEFAULT_OUT = os.path.join('results', 'sweep')
 QUICK_DURATION = 1.5
@@ -509,20 +511,12 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
-def _split(parser, text, allowed, what):
-    items = [x.strip() for x in text.split(',') if x.strip()]
-    bad = [x for x in items if x not in allowed]
-    if bad or not items:
-        parser.error(f'--{what}: unknown value(s) {bad}; expected a subset of {list(allowed)}')
-    return list(dict.fromkeys(items))
-
-
 def main(argv=None) -> int:
     parser = _parser()
     args = parser.parse_args(argv)
-    factors = None if args.factors is None else _split(parser, args.factors, FACTORS, 'factors')
-    admittances = _split(parser, args.admittance, ADMITTANCES, 'admittance')
-    trackers = [x == 'on' for x in _split(parser, args.tracker, ('off', 'on'), 'tracker')]
+    factors = None if args.factors is None else comma_list(parser, args.factors, FACTORS, 'factors')
+    admittances = comma_list(parser, args.admittance, ADMITTANCES, 'admittance')
+    trackers = [x == 'on' for x in comma_list(parser, args.tracker, ('off', 'on'), 'tracker')]
     duration = args.duration if args.duration is not None else (QUICK_DURATION if args.quick else None)
     if duration is not None and not (math.isfinite(duration) and 0.05 <= duration <= 14.6):
         parser.error(f'--duration = {duration}: expected 0.05 .. 14.6 s')

@@ -46,6 +46,7 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
+from cdlr_sim.cli import comma_list
 from cdlr_sim.config import (ELASTIC_GROUPS, ELASTIC_SIGNS, SAFETY_PAIRINGS, ConfigError, config_from_dict,
                              load_config)
 
@@ -701,20 +702,12 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
-def _list(parser, text, allowed, what):
-    items = [x.strip() for x in text.split(',') if x.strip()]
-    bad = [x for x in items if x not in allowed]
-    if bad or not items:
-        parser.error(f'--{what}: unknown value(s) {bad}; expected a subset of {list(allowed)}')
-    return list(dict.fromkeys(items))
-
-
 def main(argv=None) -> int:
     """Console entry point; returns the exit code (2 on bad input, with a one-line message)."""
     parser = _parser()
     args = parser.parse_args(argv)
-    groups = _list(parser, args.groups, ELASTIC_GROUPS, 'groups')
-    signs = _list(parser, args.signs, ELASTIC_SIGNS, 'signs')
+    groups = comma_list(parser, args.groups, ELASTIC_GROUPS, 'groups')
+    signs = comma_list(parser, args.signs, ELASTIC_SIGNS, 'signs')
     if not (math.isfinite(args.resolution) and 1e-3 <= args.resolution <= 0.5):
         parser.error(f'--resolution = {args.resolution}: expected a spacing in [0.001, 0.5] m')
     if args.workers is not None and args.workers < 1:
