@@ -54,7 +54,7 @@ from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 
-from cdlr_sim.cli import comma_list
+from cdlr_sim.cli import comma_list, json_safe
 
 PROG = 'robustness_sweep'
 DEFAULT_OUT = os.path.join('results', 'sweep')
@@ -407,20 +407,6 @@ def write_csv(path, results) -> None:
             w.writerow(row)
 
 
-def _json_safe(obj):
-    if isinstance(obj, dict):
-        return {str(k): _json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_json_safe(v) for v in obj]
-    if isinstance(obj, (float, np.floating)):
-        return float(obj) if math.isfinite(obj) else None
-    if isinstance(obj, (np.integer,)):
-        return int(obj)
-    if isinstance(obj, np.bool_):
-        return bool(obj)
-    return obj
-
-
 def plot(path, results, meta) -> None:
     """RMSE (vs X_d top, vs X_c bottom) per factor level, nominal included in every panel;
     failed runs as red crosses on the top edge."""
@@ -485,7 +471,7 @@ def write_outputs(out_dir, results, meta) -> None:
         f.write(markdown(results, meta) + '\n')
     write_csv(os.path.join(out_dir, 'sweep.csv'), results)
     with open(os.path.join(out_dir, 'sweep.json'), 'w', encoding='utf-8') as f:
-        json.dump(_json_safe({'meta': meta, 'runs': results}), f, indent=1)
+        json.dump(json_safe({'meta': meta, 'runs': results}), f, indent=1)
     plot(os.path.join(out_dir, 'sweep.png'), results, meta)
 
 

@@ -46,7 +46,7 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
-from cdlr_sim.cli import comma_list
+from cdlr_sim.cli import comma_list, json_safe
 from cdlr_sim.config import (ELASTIC_GROUPS, ELASTIC_SIGNS, SAFETY_PAIRINGS, ConfigError, config_from_dict,
                              load_config)
 
@@ -460,21 +460,7 @@ def write_table(out_dir: str, rows: list[dict], meta: dict, results: list[dict],
                'metrics': {f"{r['group']}/{r['sign']}": {k: v['metrics'] for k, v in r['sections'].items()}
                            for r in results}}
     with open(os.path.join(out_dir, 'table.json'), 'w', encoding='utf-8') as f:
-        json.dump(_json_safe(payload), f, indent=1)
-
-
-def _json_safe(obj):
-    if isinstance(obj, dict):
-        return {str(k): _json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_json_safe(v) for v in obj]
-    if isinstance(obj, (float, np.floating)):
-        return float(obj) if math.isfinite(obj) else None
-    if isinstance(obj, (np.integer,)):
-        return int(obj)
-    if isinstance(obj, np.ndarray):
-        return _json_safe(obj.tolist())
-    return obj
+        json.dump(json_safe(payload), f, indent=1)
 
 
 # ------------------------------------------------------------------ findings vs the BM paper

@@ -1,6 +1,10 @@
 """Small helpers shared by the project's command-line tools (ROS-free)."""
 from __future__ import annotations
 
+import math
+
+import numpy as np
+
 
 def comma_list(parser, text: str, allowed, what: str) -> list[str]:
     """Parse 'a,b,c' into a de-duplicated list of allowed values, or exit via parser.error naming --what."""
@@ -9,3 +13,20 @@ def comma_list(parser, text: str, allowed, what: str) -> list[str]:
     if bad or not items:
         parser.error(f'--{what}: unknown value(s) {bad}; expected a subset of {list(allowed)}')
     return list(dict.fromkeys(items))
+
+
+def json_safe(obj):
+    """Plain JSON types for numpy scalars/arrays; non-finite floats become null."""
+    if isinstance(obj, dict):
+        return {str(k): json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, np.ndarray):
+        return json_safe(obj.tolist())
+    if isinstance(obj, (list, tuple)):
+        return [json_safe(v) for v in obj]
+    if isinstance(obj, (bool, np.bool_)):
+        return bool(obj)
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        return float(obj) if math.isfinite(obj) else None
+    return obj
