@@ -25,7 +25,6 @@ import math
 import numpy as np
 
 NAN_TARGETS = ('', 'encoders', 'tensions', 'optical_position')
-BROKEN_LENGTH = 1.0e6      # m: an unstretched length no geometry can tension
 
 
 class FaultModel:
@@ -41,7 +40,6 @@ class FaultModel:
         self.nan_until = -math.inf
         self._frozen_tracker = None
         self._frozen_encoders = None
-        self._broken = None                  # (plant, cable index, original LREF)
         self.injected: dict[str, float] = {}  # fault -> sensor time it was set (for reports)
 
     # ---- configuration -----------------------------------------------------
@@ -93,19 +91,7 @@ class FaultModel:
 
     # ---- plant -------------------------------------------------------------
     def _apply_cable_break(self, plant) -> None:
-        from cdlr_sim.plant import _compile, _generate_forces
-        if self._broken is not None:                         # repair the previous break first
-            p, i, lref = self._broken
-            p._ns[f'LREF{i}'] = lref
-            self._broken = None
-        if self.cable_break:
-            i = self.cable_break - 1
-            self._broken = (plant, i, plant._ns[f'LREF{i}'])
-            plant._ns[f'LREF{i}'] = BROKEN_LENGTH
-        # the generated stepper binds the constants at compile time: rebuild it
-        plant._advance = {}
-        plant._forces = _compile(_generate_forces(plant._elastic), 'forces', dict(plant._ns))
-        plant._cache = None
+        plant.set_broken_cable(self.cable_break or None)
 
     # ---- sensors -----------------------------------------------------------
     def _nan(self, target: str, t: float) -> bool:

@@ -79,6 +79,8 @@ class SafetySupervisor:
         self.tracker_identical = 0          # consecutive tracker samples equal to the previous one
         self._last_tracker = None
         self._tracker_nonfinite = 0         # non-finite tracker samples since the last evaluation
+        self.tracker_gap = math.nan         # m, last |P_tracker - P_encoders| (margin to the bound)
+        self.tracker_gap_max = 0.0          # m, largest since start
 
     def tracker_sample(self, t_meas: float, P) -> None:
         """Feed one optical-tracker sample (for freeze and non-finite detection)."""
@@ -150,6 +152,9 @@ class SafetySupervisor:
             if tracker_time is not None:
                 ref = self.encoder_position_at(tracker_time)
             gap = float(np.linalg.norm(np.asarray(tracker_P, dtype=float) - ref))
+            self.tracker_gap = gap
+            if gap > self.tracker_gap_max:
+                self.tracker_gap_max = gap
             if not gap <= self.limits.tracker_disagreement:
                 violations.append(('tracker_disagreement', gap, 'optical tracker vs encoder kinematics'))
         n_freeze = self.limits.tracker_freeze_count

@@ -185,7 +185,8 @@ class SupervisorNode(Node):
               'stop_wall_ns': str(self.stop_wall_ns) if self.rules.stop else '',
               'violations': ';'.join(f'{c}={v:.6g}' for c, v, _ in verdict.violations),
               'position': ','.join(f'{x:.5f}' for x in P), 'speed': f'{speed:.5f}',
-              'samples': str(self.samples), 'tracker_identical': str(self.rules.tracker_identical)}
+              'samples': str(self.samples), 'tracker_identical': str(self.rules.tracker_identical),
+              'tracker_gap': f'{self.rules.tracker_gap:.6g}', 'tracker_gap_max': f'{self.rules.tracker_gap_max:.6g}'}
         ev = verdict.evaluation
         if ev is not None:
             for name in FACTORS:

@@ -66,9 +66,11 @@ def test_tracker_disagreement_and_staleness():
     sup = SafetySupervisor(default_config(), ScriptedEvaluator(),
                            SupervisorLimits(tracker_disagreement=0.01, tracker_timeout=0.2))
     assert sup.evaluate(0.0, SAFE_P, 0.0, SAFE_T, tracker_P=SAFE_P + 0.005, tracker_time=0.0).safe
+    assert sup.tracker_gap == pytest.approx(0.005 * 3 ** 0.5) and sup.tracker_gap_max == sup.tracker_gap
     v = sup.evaluate(0.01, SAFE_P, 0.0, SAFE_T, tracker_P=SAFE_P + [0.0, 0.02, 0.0], tracker_time=0.0)
     assert sup.stop.condition == 'tracker_disagreement'
     assert v.violations[0][1] == pytest.approx(0.02)
+    assert sup.tracker_gap == pytest.approx(0.02) and sup.tracker_gap_max == pytest.approx(0.02)
     sup2 = SafetySupervisor(default_config(), ScriptedEvaluator(), SupervisorLimits(tracker_timeout=0.2))
     sup2.evaluate(0.5, SAFE_P, 0.0, SAFE_T, tracker_time=0.0)
     assert sup2.stop.condition == 'stale_optical_position'

@@ -79,6 +79,9 @@ SLICE_OMEGA = slice(10, 14)
 _EQUILIBRIUM_TOL = 1e-6
 
 
+BROKEN_LENGTH = 1.0e6      # m: the unstretched length of a broken cable (never taut)
+
+
 class PlantError(ValueError):
     """The plant cannot be built or integrated (bad start pose, blow-up, bad input)."""
 
@@ -352,6 +355,7 @@ class Plant:
         self._tau = [0.0] * N_CABLES
         self._cache = None
         self.time = 0.0
+        self.broken_cable = None
         self.reset(P0, initial_tensions, initial_external_force)
 
     # ---- construction helpers ----------------------------------------------
@@ -377,6 +381,23 @@ class Plant:
             fn = _compile(src, 'advance', dict(self._ns))
             self._advance[key] = fn
         return fn
+
+    def set_broken_cable(self, cable: int | None) -> None:
+        """Break cable `cable` (1..4: its force is 0 from now on) or repair every cable (None / 0).
+
+        A broken cable gets an unstretched length no geometry can tension; the
+        generated steppers bind their constants at compile time, so they are rebuilt.
+        """
+        if cable not in (None, 0) and not (isinstance(cable, int) and 1 <= cable <= N_CABLES):
+            raise PlantError(f'cable = {cable!r}: expected 1..{N_CABLES}, or None/0 to repair')
+        for i in range(N_CABLES):
+            self._ns[f'LREF{i}'] = float(self.reference_lengths[i])
+        if cable:
+            self._ns[f'LREF{cable - 1}'] = BROKEN_LENGTH
+        self.broken_cable = cable or None   # 1..4 or None
+        self._advance = {}
+        self._forces = _compile(_generate_forces(self._elastic), 'forces', dict(self._ns))
+        self._cache = None
 
     def generated_source(self, locked: bool = False, servo: bool = False) -> str:
         """The generated Python source of the substep loop (for inspection)."""
@@ -641,3 +662,31 @@ class Plant:
         with np.errstate(invalid='ignore', divide='ignore'):
             zeta = np.where(wn > 0, -lam.real / wn, 0.0)
         return ModalAnalysis(wn / (2 * math.pi), zeta, lam)
+
+
+class BrakedBreak(NamedTuple):
+    """Motion of P after one cable breaks with the other drums locked at once (the ideal brake)."""
+    max_displacement: float     # m, max |P(t) - P0|
+    final_displacement: float   # m, |P(t_end) - P0|
+    final_tensions: np.ndarray  # N
+
+
+def braked_cable_break(config: RobotConfig, P0: Sequence[float], cable: int, duration: float = 3.0,
+                       dt: float = 1e-3, external_force: Sequence[float] | None = None) -> BrakedBreak:
+    """Lower bound of the displacement any stop can achieve after a cable break.
+
+    The mass starts at rest in equilibrium at P0; at t = 0 cable `cable` breaks and
+    every drum is locked in the same instant (zero detection and brake delay).
+    With the drums locked the remaining cables' unstretched lengths are fixed, so
+    where the mass goes is decided by the geometry alone: at most poses one of the
+    three remaining cables goes slack too and the limb swings on the other two.
+    external_force: (3,) constant force on P before and after the break (e.g. the patient's).
+    """
+    plant = Plant(config, P0=P0, initial_external_force=external_force)
+    plant.set_broken_cable(cable)
+    P0 = np.asarray(P0, dtype=float)
+    d_max = 0.0
+    for _ in range(int(round(duration / dt))):
+        plant.step(dt, None, brake=True, external_force=external_force)
+        d_max = max(d_max, float(np.linalg.norm(np.asarray(plant.y[:3]) - P0)))
+    return BrakedBreak(d_max, float(np.linalg.norm(np.asarray(plant.y[:3]) - P0)), plant.tensions.copy())

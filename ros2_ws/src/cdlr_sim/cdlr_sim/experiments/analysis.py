@@ -289,6 +289,10 @@ def analyze_data(d: dict, experiment: str | None = None) -> dict:
                                                  'max': float(si[ph == p].max())}
                                         for p in dict.fromkeys(ph.tolist())}}
     res['stop'] = _stop_info(d)
+    # the supervisor's running max of |tracker - encoder kinematics| (margin to tracker_disagreement)
+    gaps = [_f(v['tracker_gap_max']) for _, v in d['sdiag'] if 'tracker_gap_max' in v]
+    if gaps:
+        res['tracker_vs_encoders_max_mm'] = float(np.nanmax(gaps)) * 1e3
     # tensions
     if len(d['tens']):
         T = d['tens']
