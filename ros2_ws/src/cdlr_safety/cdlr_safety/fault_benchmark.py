@@ -3,15 +3,17 @@
     python -m cdlr_safety.fault_benchmark                    # every fault 5 times, table + results/faults.json
     python -m cdlr_safety.fault_benchmark -n 20 --faults cable_break,encoder_freeze --json out.json
 
-Each run starts supervisor, controller and driver as processes (wall clock,
-500 Hz, the controller following a slow waypoint path at ~20 mm/s), waits
-until the loop runs, injects one fault and records
+Each run starts supervisor, controller and driver as processes (the
+e1_variable session: lockstep simulated time at 1 kHz, the controller
+following a slow waypoint path at ~20 mm/s), waits until the loop runs,
+injects one fault and records
 
-* fault -> brake: wall time from the injection (the driver's own mark of the
-  accepted SetParameters change, or the test's clock for outside faults:
-  kill, publish) to the driver's first stop (its `brake_wall_ns` mark);
+* fault -> brake: simulated time from the injection (the driver's own mark of
+  the accepted SetParameters change, or the probe's last sample for outside
+  faults: kill, publish) to the driver's first stop; the wall time too;
 * displacement: max |P_true(t) - P_true(t_fault)| over t >= t_fault
-  (/cdlr/sim/true_position, simulation truth);
+  (/cdlr/sim/true_position, simulation truth); for the cable break also the
+  displacement of the same break under a zero-delay brake (the physical bound);
 * the driver's brake reasons and the supervisor's latched stop condition.
 
 The scenario table (SCENARIOS) is the single definition of the expected
@@ -91,6 +93,9 @@ SCENARIOS = {s.name: s for s in [
     Scenario('burst_supervisor_inputs', 'publish', 'burst_supervisor', ('', 'stale_encoders', 'stale_tensions'),
              ('command_timeout', 'heartbeat_timeout', 'estop'), brakes=None,
              doc='10x rate of malformed encoders, tensions, optical_position for 1 s'),
+    # the heartbeat is the controller's and the driver's input: NaN is unreadable, hence unsafe
+    Scenario('burst_heartbeat', 'publish', 'burst_heartbeat', ('',), ('index_below_threshold',),
+             doc='10x rate of NaN S_index heartbeats on /cdlr/safety/index for 1 s'),
 ]}
 
 
@@ -100,6 +105,7 @@ class FaultResult:
     braked: bool
     fault_to_brake_ms: float | None          # simulated time (what the plant experiences)
     displacement_mm: float | None
+    ideal_brake_displacement_mm: float | None = None   # cable break: the same break with a zero-delay brake
     fault_to_brake_wall_ms: float | None = None
     fault_time: float | None = None
     tracking_error_mm: float | None = None   # max |P_true - X_d| after the fault (non-braking scenarios)
@@ -288,6 +294,8 @@ def run_fault(name: str, domain_id: int, workdir: str, record: bool = False, fau
                 if sc.detail in ('garbage', 'burst_driver'):
                     pubs['js'] = g.probe.create_publisher(JointState, rc.MOTOR_COMMAND, q)
                     pubs['fm'] = g.probe.create_publisher(Float64MultiArray, rc.TORQUE_COMMAND, q)
+                elif sc.detail == 'burst_heartbeat':
+                    pubs['idx'] = g.probe.create_publisher(Float64, rc.SAFETY_INDEX, q)
                 else:
                     pubs['enc'] = g.probe.create_publisher(JointState, rc.ENCODERS, q)
                     pubs['ten'] = g.probe.create_publisher(JointState, rc.TENSIONS, q)
@@ -334,6 +342,9 @@ def run_fault(name: str, domain_id: int, workdir: str, record: bool = False, fau
                 t_fault_ns, t_fault_sim = time.time_ns(), sim_now()
                 burst_rate = _publish_loop(g, [(pubs['enc'], enc), (pubs['ten'], ten), (pubs['opt'], opt)],
                                            5000.0, 1.0)
+            elif sc.detail == 'burst_heartbeat':
+                t_fault_ns, t_fault_sim = time.time_ns(), sim_now()
+                burst_rate = _publish_loop(g, [(pubs['idx'], [Float64(data=float('nan'))])], 5000.0, 1.0)
             if sc.brakes:
                 g.spin_until(brake_on, 20)
             t_end = sim_now() + after
@@ -371,12 +382,12 @@ def run_fault(name: str, domain_id: int, workdir: str, record: bool = False, fau
     P = np.array([(m.point.x, m.point.y, m.point.z) for m in probe_msgs[rc.TRUE_POSITION]])
     tn = np.array([m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in probe_msgs[rc.TRUE_POSITION]],
                   dtype=np.int64)
-    disp = None
+    disp = P_fault = None
     if t_fault_sim is not None and len(P):
         k0 = int(np.searchsorted(tn, int(round(t_fault_sim * 1e9))))
         if k0 < len(P):
-            ref = P[max(0, k0 - 1)]
-            disp = float(np.linalg.norm(P[k0:] - ref, axis=1).max()) * 1e3
+            P_fault = P[max(0, k0 - 1)]
+            disp = float(np.linalg.norm(P[k0:] - P_fault, axis=1).max()) * 1e3
     track = None
     if t_fault_sim is not None and len(P):
         ref = {m.header.stamp.sec * 10**9 + m.header.stamp.nanosec: (m.point.x, m.point.y, m.point.z)
@@ -397,9 +408,30 @@ def run_fault(name: str, domain_id: int, workdir: str, record: bool = False, fau
         max_applied_torque=float(np.abs(effort).max()), steps=int(stats.get('steps', 0)),
         missed_deadlines=float(counters.get('missed_deadlines', 0)), exit_codes=exit_codes,
         burst_rate_hz=burst_rate, logs=logs[-6000:])
+    if sc.name == 'cable_break' and P_fault is not None:
+        res.ideal_brake_displacement_mm = ideal_brake_displacement(P_fault, sc.detail['fault.cable_break']) * 1e3
     if record:
         res.bag = bag_summary(bag_dir, res.steps, None if brake_sim is None else int(brake_sim * 1e9))
     return res
+
+
+def ideal_brake_displacement(P, cable: int, session: str = 'e1_variable.yaml') -> float:
+    """Max displacement (m) of the same cable break at P with every drum locked at the same instant.
+
+    The physical lower bound for any stop (cdlr_sim.plant.braked_cable_break), with the
+    session's robot and its constant patient force.
+    """
+    import yaml
+
+    from cdlr_sim.config import load_config
+    from cdlr_sim.plant import braked_cable_break
+    from cdlr_sim.testing import session_dir
+    with open(os.path.join(session_dir(), session), encoding='utf-8') as f:
+        doc = yaml.safe_load(f)
+    params = {**doc.get('/**', {}).get('ros__parameters', {}), **doc['cdlr_driver']['ros__parameters']}
+    force = params.get('patient_force') if params.get('patient_type') == 'constant' else None
+    return braked_cable_break(load_config(params.get('robot_config') or None), P, cable,
+                              external_force=force).max_displacement
 
 
 # ---- benchmark -----------------------------------------------------------------
@@ -440,15 +472,20 @@ def main(argv=None) -> int:
         table[n] = {'runs': runs, 'n': len(runs), 'as_expected': sum(not r['problems'] for r in runs),
                     'fault_to_brake_ms_p50': _pct(lat, 50), 'fault_to_brake_ms_p99': _pct(lat, 99),
                     'displacement_mm_max': max([d for d in disp if d is not None], default=None),
+                    'ideal_brake_displacement_mm_max': max([r['ideal_brake_displacement_mm'] for r in runs
+                                                            if r['ideal_brake_displacement_mm'] is not None],
+                                                           default=None),
                     'supervisor_stop': sorted({r['supervisor_stop'] for r in runs}),
                     'driver_reasons': sorted({k for r in runs for k in r['driver_reasons']})}
     print()
-    print('| fault | as expected | fault->brake p50 / p99 (ms) | max displacement (mm) | supervisor stop | driver reasons |')
-    print('| --- | --- | --- | --- | --- | --- |')
+    print('| fault | as expected | fault->brake p50 / p99 (ms) | max displacement (mm) | zero-delay brake (mm) '
+          '| supervisor stop | driver reasons |')
+    print('| --- | --- | --- | --- | --- | --- | --- |')
     fmt = lambda v: '-' if v is None else f'{v:.1f}'   # noqa: E731
     for n, row in table.items():
         print(f"| {n} | {row['as_expected']}/{row['n']} | {fmt(row['fault_to_brake_ms_p50'])} / "
               f"{fmt(row['fault_to_brake_ms_p99'])} | {fmt(row['displacement_mm_max'])} | "
+              f"{fmt(row['ideal_brake_displacement_mm_max'])} | "
               f"{', '.join(x or '-' for x in row['supervisor_stop'])} | {', '.join(row['driver_reasons']) or '-'} |")
     if args.json:
         os.makedirs(os.path.dirname(os.path.abspath(args.json)), exist_ok=True)

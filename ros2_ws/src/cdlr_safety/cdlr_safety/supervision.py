@@ -19,7 +19,7 @@ from cdlr_sim.config import RobotConfig
 class SupervisorLimits:
     """Hard limits checked besides the index (any one latches a stop)."""
     slack_threshold: float = 1.0          # N; below it a cable counts as slack
-    tracker_disagreement: float = 0.005   # m; |P_tracker(t_meas) - P_encoders(t_meas)| (latency compensated)
+    tracker_disagreement: float = 0.003   # m; |P_tracker(t_meas) - P_encoders(t_meas)| (latency compensated)
     tracker_freeze_count: int = 20        # identical consecutive tracker samples = frozen tracker; 0 disables
     tracker_timeout: float = 0.25         # s without a tracker sample (sensor time)
     reset_min_safe_time: float = 1.0      # s the state must stay safe before a reset

@@ -37,7 +37,7 @@ PARAMS = [
              choices=('exact', 'latest')),
     rc.Param('sensor_timeout', 0.1, 'stop when encoders or tensions are silent this long (wall s)', lo=0.001, hi=60.0),
     rc.Param('slack_threshold', 1.0, 'a measured tension below this is a slack cable (N)', lo=0.0, hi=1000.0),
-    rc.Param('tracker_disagreement', 0.005, 'stop when the tracker and the encoder kinematics at the tracker\'s '
+    rc.Param('tracker_disagreement', 0.003, 'stop when the tracker and the encoder kinematics at the tracker\'s '
              'measurement time differ by more (m)', lo=0.0, hi=10.0),
     rc.Param('tracker_freeze_count', 20, 'stop after this many consecutive identical tracker samples '
              '(frozen tracker; noise makes real samples differ); 0 disables', lo=0, hi=100000),

@@ -17,10 +17,8 @@ from cdlr_safety.fault_benchmark import SCENARIOS, run_fault
 pytestmark = [pytest.mark.integration, pytest.mark.timeout(240)]
 
 RECORDED = {'cable_break', 'nan_tensions', 'garbage_command', 'controller_killed'}
-# Displacement bounds (mm) after the fault. A broken cable is physics, not control: the three
-# remaining cables hold the mass at a different equilibrium even with every drum locked. An encoder
-# freeze is seen only once tracker and encoder kinematics differ by tracker_disagreement (5 mm).
-DISPLACEMENT_MM = {'cable_break': 25.0, 'encoder_freeze': 8.0}
+# Displacement bound (mm) after the fault. A broken cable is physics, not control: even a zero-delay
+# brake lets the mass swing on the remaining cables, so the cable break is held to that bound instead.
 DEFAULT_DISPLACEMENT_MM = 5.0
 
 
@@ -29,7 +27,7 @@ def test_fault_ends_as_expected(name, domain_id, tmp_path):
     sc = SCENARIOS[name]
     r = run_fault(name, domain_id, str(tmp_path), record=name in RECORDED)
     summary = (f'{name}: braked {r.braked} after {r.fault_to_brake_ms} ms sim ({r.fault_to_brake_wall_ms} ms wall), '
-               f'displacement {r.displacement_mm} mm, tracking {r.tracking_error_mm} mm, supervisor {r.supervisor_stop!r} ({r.supervisor_detail}), '
+               f'displacement {r.displacement_mm} mm (ideal brake {r.ideal_brake_displacement_mm}), tracking {r.tracking_error_mm} mm, supervisor {r.supervisor_stop!r} ({r.supervisor_detail}), '
                f'driver {r.driver_reasons}, rejected {r.rejected}, supervisor rejected {r.supervisor_rejected}')
     print(summary)
     problems = r.ok(sc)
@@ -37,7 +35,12 @@ def test_fault_ends_as_expected(name, domain_id, tmp_path):
     if r.braked:
         # how far the limb moves after the fault: drums locked, it stays put
         assert r.displacement_mm is not None, summary
-        assert r.displacement_mm < DISPLACEMENT_MM.get(name, DEFAULT_DISPLACEMENT_MM), summary
+        if name == 'cable_break':
+            # the real stop adds (almost) nothing to what an ideal brake at the same pose would allow
+            assert r.ideal_brake_displacement_mm > 5.0, summary
+            assert r.displacement_mm < 1.2 * r.ideal_brake_displacement_mm + 1.0, summary
+        else:
+            assert r.displacement_mm < DEFAULT_DISPLACEMENT_MM, summary
     else:
         # no stop: the limb keeps following its path as if nothing happened
         assert r.tracking_error_mm is not None and r.tracking_error_mm < 5.0, summary
