@@ -74,6 +74,11 @@ PARAMS = [
              '(garbage); between 1x and this it is saturated by the drive and counted', lo=1.0, hi=1e6),
     rc.Param('command_velocity_max', 200.0, 'reject a command whose drum velocity reference exceeds this (rad/s)',
              lo=0.0, hi=1e6, lo_open=True),
+    rc.Param('exclusive_inputs', True, 'brake when more than one node publishes motor commands (motor_command and '
+             'torque_command together) or the S_index heartbeat: a second commander, or a bag replayed onto a '
+             'live robot'),
+    rc.Param('exclusive_check_periods', 5, 'check the publisher counts every this many control periods (~60 us a check)',
+             lo=1, hi=100000),
     # fault injection (docs/faults.md); all dynamic
     rc.Param('fault.cable_break', 0, 'fault injection: 1..4 breaks that cable (0 = none)', lo=0, hi=4, dynamic=True),
     rc.Param('fault.tracker_occlusion', False, 'fault injection: no optical tracker messages', dynamic=True),
@@ -270,6 +275,8 @@ class DriverNode(Node):
         thr = self.p['brake_on_index_below']
         if thr > 0 and not (self.last_index >= thr):
             problems.append(f'S_index {self.last_index:.4g} below {thr}')
+        if self.p['exclusive_inputs']:
+            problems += [f'{reason.replace("_", " ")} ({n} publishers)' for reason, n in self._shared_inputs().items()]
         if problems:
             response.success = False
             response.message = 'driver brake kept: ' + '; '.join(problems)
@@ -320,6 +327,20 @@ class DriverNode(Node):
                 and not self._heartbeat_fresh():
             age = math.inf if self.last_heartbeat_wall is None else time.monotonic() - self.last_heartbeat_wall
             self._engage('heartbeat_timeout', age)
+        if self.p['exclusive_inputs'] and self.step_index % self.p['exclusive_check_periods'] == 0:
+            self._check_exclusive_inputs()
+
+    def _shared_inputs(self) -> dict:
+        # DDS lets any node publish on a topic, and a KEEP_LAST queue is shared by all writers: a second
+        # commander (or a flood) would mix with or crowd out the real one. One commander, one supervisor.
+        counts = {'multiple_commanders': self.count_publishers(rc.MOTOR_COMMAND)
+                  + self.count_publishers(rc.TORQUE_COMMAND),
+                  'multiple_heartbeat_publishers': self.count_publishers(rc.SAFETY_INDEX)}
+        return {k: n for k, n in counts.items() if n > 1}
+
+    def _check_exclusive_inputs(self):
+        for reason, n in self._shared_inputs().items():
+            self._engage(reason, n)
 
     def _t_seconds(self):
         return (self.t_ns - self.t0_ns) * 1e-9

@@ -61,6 +61,7 @@ class Scenario:
     supervisor: tuple = ()             # accepted supervisor stop conditions ('' = no stop expected)
     driver: tuple | None = ANY_STOP    # accepted driver brake reasons (None: any stop reason)
     brakes: bool | None = True         # None: may brake, then only with the listed driver reasons
+    overrides: dict | None = None      # node parameters of this scenario on top of OVERRIDES
     doc: str = ''
 
 
@@ -80,21 +81,27 @@ SCENARIOS = {s.name: s for s in [
     Scenario('nan_optical_position', 'param',
              {'fault.nan_burst_duration': 0.05, 'fault.nan_burst': 'optical_position'},
              ('non_finite_input',), ('estop',), doc='50 ms of NaN tracker points'),
+    # input hygiene alone: the second-publisher guard is off, so the garbage reaches the checks
     Scenario('garbage_command', 'publish', 'garbage', ('',), (), brakes=False,
-             doc='NaN/inf/1e9/wrong-size/wrong-name JointState and Float64MultiArray commands, 1 s at 500 Hz each'),
+             overrides={'cdlr_driver': {'exclusive_inputs': False}},
+             doc='NaN/inf/1e9/wrong-size/wrong-name JointState and Float64MultiArray commands, 1 s at 500 Hz each '
+                 '(exclusive_inputs off)'),
+    Scenario('second_commander', 'publish', 'second_commander', ('',), ('multiple_commanders',),
+             doc='a second node sends well-formed zero-torque commands on /cdlr/motor_command'),
     Scenario('controller_killed', 'kill', 'controller', ('', 'stale_encoders'), ('command_timeout',),
              doc='SIGKILL of the fsmva process'),
     Scenario('supervisor_killed', 'kill', 'supervisor', (), ('heartbeat_timeout',),
              doc='SIGKILL of the supervisor process'),
     Scenario('out_of_safe_region', 'trajectory', TOWARD_WALL, ('index_below_threshold',),
              ('index_below_threshold', 'estop'), doc='path pushed toward the side wall'),
-    Scenario('burst_driver_inputs', 'publish', 'burst_driver', ('',), ('command_timeout',), brakes=None,
+    Scenario('burst_driver_inputs', 'publish', 'burst_driver', ('',), ('multiple_commanders',),
              doc='10x rate of malformed motor_command + torque_command for 1 s'),
     Scenario('burst_supervisor_inputs', 'publish', 'burst_supervisor', ('', 'stale_encoders', 'stale_tensions'),
              ('command_timeout', 'heartbeat_timeout', 'estop'), brakes=None,
              doc='10x rate of malformed encoders, tensions, optical_position for 1 s'),
     # the heartbeat is the controller's and the driver's input: NaN is unreadable, hence unsafe
-    Scenario('burst_heartbeat', 'publish', 'burst_heartbeat', ('',), ('index_below_threshold',),
+    Scenario('burst_heartbeat', 'publish', 'burst_heartbeat', ('',),
+             ('index_below_threshold', 'multiple_heartbeat_publishers'),
              doc='10x rate of NaN S_index heartbeats on /cdlr/safety/index for 1 s'),
 ]}
 
@@ -140,6 +147,8 @@ class FaultResult:
             problems.append(f'braked ({self.driver_reasons}) though it should not')
         if scenario.supervisor and self.supervisor_stop not in scenario.supervisor:
             problems.append(f'supervisor stop {self.supervisor_stop!r} not in {scenario.supervisor}')
+        if self.bag is not None and not self.bag.get('complete'):
+            problems.append(f"recorder bag incomplete: {self.bag.get('counts')} for {self.bag.get('steps')} steps")
         for key, code in self.exit_codes.items():
             if code not in (0, -9) and not (scenario.kind == 'kill' and key == scenario.detail):
                 problems.append(f'{key} exited with {code}')
@@ -238,6 +247,9 @@ def stop_recorder(proc, timeout: float = 20.0) -> int:
     return proc.returncode
 
 
+SAMPLE_TOPICS = ('/cdlr/encoders', '/cdlr/tensions', '/cdlr/sim/true_position')
+
+
 def bag_summary(path: str, steps: int, brake_ns: int | None) -> dict:
     """What the bag holds, checked against the driver's step count."""
     bag = read_bag(path)
@@ -245,10 +257,14 @@ def bag_summary(path: str, steps: int, brake_ns: int | None) -> dict:
     enc = bag.get('/cdlr/encoders', [])
     stamps = np.array([m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for _, m in enc], dtype=np.int64)
     gaps = np.diff(stamps) * 1e-6 if len(stamps) > 1 else np.zeros(0)
-    return {'counts': counts, 'steps': steps,
-            'max_encoder_gap_ms': float(gaps.max()) if len(gaps) else None,
-            'monotonic': bool(np.all(gaps > 0)) if len(gaps) else True,
-            'covers_brake': bool(brake_ns is None or (len(stamps) and stamps[-1] >= brake_ns))}
+    out = {'counts': counts, 'steps': steps,
+           'max_encoder_gap_ms': float(gaps.max()) if len(gaps) else None,
+           'monotonic': bool(np.all(gaps > 0)) if len(gaps) else True,
+           'covers_brake': bool(brake_ns is None or (len(stamps) and stamps[-1] >= brake_ns))}
+    # complete: every control-rate sample the driver published is in the bag, in order, through the brake
+    out['complete'] = bool(all(counts.get(t) == steps + 1 for t in SAMPLE_TOPICS) and out['monotonic']
+                           and out['covers_brake'] and (out['max_encoder_gap_ms'] or 0.0) <= 1.0 + 1e-6)
+    return out
 
 
 # ---- one run -------------------------------------------------------------------
@@ -272,6 +288,8 @@ def run_fault(name: str, domain_id: int, workdir: str, record: bool = False, fau
     overrides['cdlr_driver']['stats_file'] = stats_file
     if sc.kind == 'trajectory':
         overrides['cdlr_fsmva']['trajectory_params'] = json.dumps(sc.detail)
+    for node, values in (sc.overrides or {}).items():
+        overrides.setdefault(node, {}).update(values)
     if record:
         # lockstep starts only once the recorder is subscribed too: the bag must hold every sample
         overrides['cdlr_driver'].update(min_sensor_subscribers=3, min_truth_subscribers=2)
@@ -288,10 +306,10 @@ def run_fault(name: str, domain_id: int, workdir: str, record: bool = False, fau
     burst_rate = None
     try:
         with GraphRun(domain_id, 'e1_variable.yaml', overrides, topics=topics, latched_topics=latched) as g:
-            pubs = {}
-            if sc.kind == 'publish':
-                q = rc.CONTROL_QOS
-                if sc.detail in ('garbage', 'burst_driver'):
+            def make_publishers():
+                # created at the fault: a second publisher is itself the fault the driver reacts to
+                q, pubs = rc.CONTROL_QOS, {}
+                if sc.detail in ('garbage', 'burst_driver', 'second_commander'):
                     pubs['js'] = g.probe.create_publisher(JointState, rc.MOTOR_COMMAND, q)
                     pubs['fm'] = g.probe.create_publisher(Float64MultiArray, rc.TORQUE_COMMAND, q)
                 elif sc.detail == 'burst_heartbeat':
@@ -300,6 +318,7 @@ def run_fault(name: str, domain_id: int, workdir: str, record: bool = False, fau
                     pubs['enc'] = g.probe.create_publisher(JointState, rc.ENCODERS, q)
                     pubs['ten'] = g.probe.create_publisher(JointState, rc.TENSIONS, q)
                     pubs['opt'] = g.probe.create_publisher(PointStamped, rc.OPTICAL_POSITION, q)
+                return pubs
 
             def sim_now():
                 m = g.messages[rc.TRUE_POSITION]
@@ -325,26 +344,29 @@ def run_fault(name: str, domain_id: int, workdir: str, record: bool = False, fau
                 t_fault_sim = sim_now()
             elif sc.kind == 'trajectory':
                 g.spin_until(lambda: brake_on() or any(m.data < 0.01 for m in g.messages[rc.SAFETY_INDEX][-50:]), 90)
-            elif sc.detail == 'garbage':
-                js, fm = _garbage_messages(rc)
+            elif sc.kind == 'publish':
                 t_fault_ns, t_fault_sim = time.time_ns(), sim_now()
-                _publish_loop(g, [(pubs['js'], js), (pubs['fm'], fm)], 500.0, 1.0)
-            elif sc.detail == 'burst_driver':
-                bad_js = [JointState(name=['m1', 'm2', 'm3', 'm4'], effort=[0.0] * 4)]
-                bad_fm = [Float64MultiArray(data=[0.0] * 5)]
-                t_fault_ns, t_fault_sim = time.time_ns(), sim_now()
-                burst_rate = _publish_loop(g, [(pubs['js'], bad_js), (pubs['fm'], bad_fm)], 5000.0, 1.0)
-            elif sc.detail == 'burst_supervisor':
-                enc = [JointState(name=['x1', 'x2', 'x3', 'x4'], position=[0.0] * 4, velocity=[0.0] * 4)]
-                ten = [JointState(name=list(rc.CABLE_NAMES), effort=[50.0] * 3)]
-                opt = [PointStamped()]
-                opt[0].header.frame_id = 'not_cdlr_base'
-                t_fault_ns, t_fault_sim = time.time_ns(), sim_now()
-                burst_rate = _publish_loop(g, [(pubs['enc'], enc), (pubs['ten'], ten), (pubs['opt'], opt)],
-                                           5000.0, 1.0)
-            elif sc.detail == 'burst_heartbeat':
-                t_fault_ns, t_fault_sim = time.time_ns(), sim_now()
-                burst_rate = _publish_loop(g, [(pubs['idx'], [Float64(data=float('nan'))])], 5000.0, 1.0)
+                pubs = make_publishers()
+                if sc.detail == 'garbage':
+                    js, fm = _garbage_messages(rc)
+                    _publish_loop(g, [(pubs['js'], js), (pubs['fm'], fm)], 500.0, 1.0)
+                elif sc.detail == 'second_commander':
+                    # well-formed commands: zero torque and zero drum speed (the limb would sag)
+                    good = JointState(name=list(rc.MOTOR_NAMES), effort=[0.0] * 4, velocity=[0.0] * 4)
+                    _publish_loop(g, [(pubs['js'], [good])], 500.0, 1.0)
+                elif sc.detail == 'burst_driver':
+                    bad_js = [JointState(name=['m1', 'm2', 'm3', 'm4'], effort=[0.0] * 4)]
+                    bad_fm = [Float64MultiArray(data=[0.0] * 5)]
+                    burst_rate = _publish_loop(g, [(pubs['js'], bad_js), (pubs['fm'], bad_fm)], 5000.0, 1.0)
+                elif sc.detail == 'burst_supervisor':
+                    enc = [JointState(name=['x1', 'x2', 'x3', 'x4'], position=[0.0] * 4, velocity=[0.0] * 4)]
+                    ten = [JointState(name=list(rc.CABLE_NAMES), effort=[50.0] * 3)]
+                    opt = [PointStamped()]
+                    opt[0].header.frame_id = 'not_cdlr_base'
+                    burst_rate = _publish_loop(g, [(pubs['enc'], enc), (pubs['ten'], ten), (pubs['opt'], opt)],
+                                               5000.0, 1.0)
+                elif sc.detail == 'burst_heartbeat':
+                    burst_rate = _publish_loop(g, [(pubs['idx'], [Float64(data=float('nan'))])], 5000.0, 1.0)
             if sc.brakes:
                 g.spin_until(brake_on, 20)
             t_end = sim_now() + after
@@ -476,16 +498,18 @@ def main(argv=None) -> int:
                                                             if r['ideal_brake_displacement_mm'] is not None],
                                                            default=None),
                     'supervisor_stop': sorted({r['supervisor_stop'] for r in runs}),
+                    'bags_complete': sum(bool(r['bag'] and r['bag'].get('complete')) for r in runs),
                     'driver_reasons': sorted({k for r in runs for k in r['driver_reasons']})}
     print()
     print('| fault | as expected | fault->brake p50 / p99 (ms) | max displacement (mm) | zero-delay brake (mm) '
-          '| supervisor stop | driver reasons |')
-    print('| --- | --- | --- | --- | --- | --- | --- |')
+          '| bags complete | supervisor stop | driver reasons |')
+    print('| --- | --- | --- | --- | --- | --- | --- | --- |')
     fmt = lambda v: '-' if v is None else f'{v:.1f}'   # noqa: E731
     for n, row in table.items():
         print(f"| {n} | {row['as_expected']}/{row['n']} | {fmt(row['fault_to_brake_ms_p50'])} / "
               f"{fmt(row['fault_to_brake_ms_p99'])} | {fmt(row['displacement_mm_max'])} | "
               f"{fmt(row['ideal_brake_displacement_mm_max'])} | "
+              f"{str(row['bags_complete']) + '/' + str(row['n']) if args.record else '-'} | "
               f"{', '.join(x or '-' for x in row['supervisor_stop'])} | {', '.join(row['driver_reasons']) or '-'} |")
     if args.json:
         os.makedirs(os.path.dirname(os.path.abspath(args.json)), exist_ok=True)

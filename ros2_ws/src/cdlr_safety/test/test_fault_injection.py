@@ -61,10 +61,7 @@ def test_fault_ends_as_expected(name, domain_id, tmp_path):
     if r.bag is not None:
         counts, steps = r.bag['counts'], r.bag['steps']
         # every control-rate sample of the run is in the bag, readable, in order, up to and after the brake
-        for topic in ('/cdlr/encoders', '/cdlr/tensions', '/cdlr/sim/true_position'):
-            assert counts.get(topic) == steps + 1, (topic, counts, steps)
-        assert r.bag['monotonic'] and r.bag['covers_brake'], r.bag
-        assert r.bag['max_encoder_gap_ms'] <= 1.0 + 1e-6, r.bag
+        assert r.bag['complete'], r.bag
         # the supervisor answers every sample (the controller skips those it rejects, e.g. NaN tensions)
         assert counts.get('/cdlr/safety/index', 0) >= steps - 1, (counts, steps)
 

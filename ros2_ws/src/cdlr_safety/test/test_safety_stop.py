@@ -112,7 +112,7 @@ def test_loss_of_motor_commands_brakes_within_the_timeout(domain_id):
     topics = {**TOPICS, rc.DRIVER_DIAGNOSTICS: DiagnosticArray, rc.MOTOR_COMMAND: JointState}
     with GraphRun(domain_id, 'e1_variable.yaml', overrides, topics=topics, latched_topics=LATCHED) as g:
         assert g.spin_until(lambda: len(g.messages[rc.MOTOR_COMMAND]) > 500, 60), g.logs()
-        assert latest(g, rc.BRAKE) is False
+        assert latest(g, rc.BRAKE) is False, g.logs()
         g.procs['controller'].kill()
         t_kill = time.monotonic()
         n_cmd = len(g.messages[rc.MOTOR_COMMAND])

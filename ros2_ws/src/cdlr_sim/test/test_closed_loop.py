@@ -6,7 +6,6 @@ latency switched on. Errors are measured against the simulation truth
 """
 import numpy as np
 import pytest
-from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64
@@ -17,8 +16,9 @@ from cdlr_sim.testing import GraphRun
 
 pytestmark = [pytest.mark.integration]
 
-TRACKING_TOPICS = {rc.TRUE_POSITION: PointStamped, rc.REFERENCE: PointStamped,
-                   rc.CONTROLLER_STATE: DiagnosticArray, rc.SAFETY_INDEX: Float64}
+# The admittance trends and the variable-admittance law are tested from recorded bags in
+# test_experiments.py (the runner's short E1 runs), not repeated here.
+TRACKING_TOPICS = {rc.TRUE_POSITION: PointStamped, rc.REFERENCE: PointStamped, rc.SAFETY_INDEX: Float64}
 
 
 def paired(g, a=rc.TRUE_POSITION, b=rc.REFERENCE):
@@ -28,14 +28,6 @@ def paired(g, a=rc.TRUE_POSITION, b=rc.REFERENCE):
     ta, tb = table(a), table(b)
     stamps = sorted(set(ta) & set(tb))
     return (np.array(stamps) * 1e-9, np.array([ta[s] for s in stamps]), np.array([tb[s] for s in stamps]))
-
-
-def controller_states(g):
-    rows = []
-    for m in g.messages[rc.CONTROLLER_STATE]:
-        kv = {v.key: v.value for v in m.status[0].values}
-        rows.append((rc.stamp_to_ns(m.header.stamp) * 1e-9, kv))
-    return rows
 
 
 def run_e1(domain_id, admittance, duration, timeout=240, **fsmva):
@@ -66,48 +58,8 @@ def test_e1_without_admittance_tracks_below_1mm(domain_id, record_property):
     assert len(index) == len(t) and np.all(index > 0.01)
 
 
-@pytest.mark.timeout(420)
-def test_e1_fixed_admittance_trend_larger_parameters_smaller_deviation(domain_id):
-    """The paper's trend under the 10 N force: small > medium > large deviation from X_d."""
-    deviation = {}
-    for i, name in enumerate(('small', 'medium', 'large')):
-        g = run_e1(_next_domain(domain_id, i), name, 5.0)
-        t, P, Xd = paired(g)
-        deviation[name] = error_stats(P, Xd).rmse
-    print('E1 fixed admittance RMSE vs X_d (mm):', {k: round(v * 1e3, 3) for k, v in deviation.items()})
-    assert deviation['small'] > deviation['medium'] > deviation['large'] > 0.5e-3
-
-
 def _next_domain(base, i):
     return 1 + (base - 1 + 37 * (i + 1)) % 100
-
-
-@pytest.mark.timeout(300)
-def test_e1_variable_admittance_switches_at_reversal_and_follows_the_law(domain_id):
-    g = run_e1(domain_id, 'variable', 9.0)
-    rows = controller_states(g)
-    modes = [kv['mode'] for _, kv in rows]
-    switches = [t for (t, a), (_, b) in zip(((t, kv['mode']) for t, kv in rows),
-                                            ((t, kv['mode']) for t, kv in rows[1:])) if a != b]
-    assert modes[0] == 'active' and modes[-1] == 'passive', modes[:3] + modes[-3:]
-    assert len(switches) == 1, switches
-    assert 7.0 < switches[0] < 8.0, switches       # the motion reverses at 7.3 s
-    # M_d, B_d, K_d follow S_index by the adjustment law (paper table, SI: N s^2/mm -> x1e3 kg)
-    law = {'active': (30e3, 5e3, 5e3, 2e3, 10e3, 3e3), 'passive': (15e3, -0.6e3, 2e3, -0.2e3, 5e3, -0.5e3)}
-    checked = 0
-    for t, kv in rows:
-        if abs(t - switches[0]) < 1.0 or t < 0.5:
-            continue                                   # rate-limited transition
-        M0, a, B0, b, K0, c = law[kv['mode']]
-        S = float(kv['S_index_used'])
-        for axis in 'xyz':
-            assert float(kv[f'M_d_{axis}']) == pytest.approx(M0 + (1 - S) * a, rel=2e-3)
-            assert float(kv[f'B_d_{axis}']) == pytest.approx(B0 + (1 - S) * b, rel=2e-3)
-            assert float(kv[f'K_d_{axis}']) == pytest.approx(K0 + (1 - S) * c, rel=2e-3)
-        checked += 1
-    assert checked > 100
-    S_used = np.array([float(kv['S_index_used']) for _, kv in rows])
-    assert 0.01 < S_used.min() < S_used.max() < 0.5      # the index is live, not a constant
 
 
 @pytest.mark.timeout(300)

@@ -1,6 +1,6 @@
 """Experiments runner end to end: real graph (lockstep, DDS), one bag per run, metrics from the bags.
 
-CI-short: E1 large and small for 3 s, E1 variable for 9 s, E2 group none for 6.5 s (line and the
+CI-short: E1 large, medium and small for 3 s, E1 variable for 9 s, E2 group none for 6.5 s (line and the
 start of the small circle), run 2 at a time by one module fixture.  CDLR_FULL=1 adds the 32 s E2
 run (small circle vs the start of the large one, steps at 25 and 30 s).
 """
@@ -19,7 +19,7 @@ from cdlr_sim.experiments.runner import run_experiments
 
 pytestmark = [pytest.mark.integration]
 
-SHORT = {'e1_large': 3.0, 'e1_small': 3.0, 'e1_variable': 9.0, 'e2_groupnone': 6.5}
+SHORT = {'e1_large': 3.0, 'e1_medium': 3.0, 'e1_small': 3.0, 'e1_variable': 9.0, 'e2_groupnone': 6.5}
 
 
 def _cli(*args, timeout=300):
@@ -52,9 +52,12 @@ def test_catalog_resolves_names():
 
 @pytest.mark.timeout(900)
 def test_larger_admittance_smaller_deviation(short_runs):
-    large, small = _metrics(short_runs, 'e1_large'), _metrics(short_runs, 'e1_small')
-    for m in (large, small):
+    large, medium, small = (_metrics(short_runs, f'e1_{n}') for n in ('large', 'medium', 'small'))
+    for m in (large, medium, small):
         assert m['samples'] >= 2900 and not m['stop']['estop']
+    rmse = [m['truth']['all']['rmse_mm'] for m in (small, medium, large)]
+    print('E1 3 s RMSE vs X_d small/medium/large (mm):', rmse)
+    assert rmse[0] > rmse[1] > rmse[2] > 0.05
     assert small['truth']['all']['rmse_mm'] > 1.5 * large['truth']['all']['rmse_mm']
     assert small['truth']['all']['mean_mm'] > large['truth']['all']['mean_mm']
     # the position loop tracks X_c in both: the deviation is the admittance's
@@ -73,6 +76,25 @@ def test_variable_admittance_switch_and_phase_errors(short_runs):
     assert m['trend']['active_mean_mm'] < m['trend']['passive_mean_mm']
     adm = m['admittance']
     assert adm['M_d_z']['max'] > 2.5e4 and adm['M_d_z']['min'] < 2.0e4    # active ~30 t -> passive ~15 t
+    # M_d, B_d, K_d follow the S_index the controller used, by the adjustment law (paper table, SI:
+    # N s^2/mm -> x1e3 kg), away from the rate-limited transition at the switch
+    law = {'active': (30e3, 5e3, 5e3, 2e3, 10e3, 3e3), 'passive': (15e3, -0.6e3, 2e3, -0.2e3, 5e3, -0.5e3)}
+    t_switch = m['mode']['switch_times'][0]
+    rows = load_bag(short_runs[1]['e1_variable'].bag)['cstate']
+    checked = 0
+    for t, kv in rows:
+        if abs(t - t_switch) < 1.0 or t < 0.5:
+            continue
+        M0, a, B0, b, K0, c = law[kv['mode']]
+        S = float(kv['S_index_used'])
+        for axis in 'xyz':
+            assert float(kv[f'M_d_{axis}']) == pytest.approx(M0 + (1 - S) * a, rel=2e-3)
+            assert float(kv[f'B_d_{axis}']) == pytest.approx(B0 + (1 - S) * b, rel=2e-3)
+            assert float(kv[f'K_d_{axis}']) == pytest.approx(K0 + (1 - S) * c, rel=2e-3)
+        checked += 1
+    assert checked > 100
+    S_used = np.array([float(kv['S_index_used']) for _, kv in rows])
+    assert 0.01 < S_used.min() < S_used.max() < 0.5      # the index is live, not a constant
     s = m['s_index']
     assert 0.01 < s['min'] <= s['mean'] <= s['max'] < 1
 
