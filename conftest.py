@@ -20,9 +20,11 @@ os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
 @pytest.fixture
 def domain_id():
-    """A ROS_DOMAIN_ID of this test alone (its nodes and its probe node use it)."""
-    from cdlr_sim.testing import allocate_domain_id
-    return allocate_domain_id()
+    """A ROS_DOMAIN_ID of this test alone, reserved machine-wide (its nodes and its probe node use it)."""
+    from cdlr_sim.testing import allocate_domain_id, release_domain_id
+    d = allocate_domain_id()
+    yield d
+    release_domain_id(d)
 
 
 def pytest_collection_modifyitems(config, items):

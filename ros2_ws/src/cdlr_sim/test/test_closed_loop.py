@@ -12,7 +12,7 @@ from std_msgs.msg import Bool, Float64
 
 from cdlr_sim import ros_common as rc
 from cdlr_sim.metrics import error_stats
-from cdlr_sim.testing import GraphRun
+from cdlr_sim.testing import GraphRun, allocate_domain_id
 
 pytestmark = [pytest.mark.integration]
 
@@ -58,16 +58,12 @@ def test_e1_without_admittance_tracks_below_1mm(domain_id, record_property):
     assert len(index) == len(t) and np.all(index > 0.01)
 
 
-def _next_domain(base, i):
-    return 1 + (base - 1 + 37 * (i + 1)) % 100
-
-
 @pytest.mark.timeout(300)
 def test_same_seed_gives_bitwise_equal_tensions(domain_id):
     runs = []
     for i in range(2):
         overrides = {'cdlr_driver': {'duration': 1.5, 'seed': 7}, 'cdlr_fsmva': {'admittance': 'variable'}}
-        with GraphRun(_next_domain(domain_id, i), 'e1_variable.yaml', overrides,
+        with GraphRun(domain_id if i == 0 else allocate_domain_id(), 'e1_variable.yaml', overrides,
                       topics={rc.TENSIONS: JointState, rc.ENCODERS: JointState}) as g:
             assert g.wait_finished(200) == 0, g.logs()
         runs.append((np.array([m.effort for m in g.messages[rc.TENSIONS]]),
