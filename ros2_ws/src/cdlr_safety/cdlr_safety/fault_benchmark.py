@@ -86,7 +86,10 @@ SCENARIOS = {s.name: s for s in [
              overrides={'cdlr_driver': {'exclusive_inputs': False}},
              doc='NaN/inf/1e9/wrong-size/wrong-name JointState and Float64MultiArray commands, 1 s at 500 Hz each '
                  '(exclusive_inputs off)'),
-    Scenario('second_commander', 'publish', 'second_commander', ('',), ('multiple_commanders',),
+    # the guard looks every exclusive_check_periods (5): the foreign zero-torque commands may act for a
+    # few periods first, and the supervisor may see the index drop and stop too
+    Scenario('second_commander', 'publish', 'second_commander', ('', 'index_below_threshold'),
+             ('multiple_commanders',),
              doc='a second node sends well-formed zero-torque commands on /cdlr/motor_command'),
     Scenario('controller_killed', 'kill', 'controller', ('', 'stale_encoders'), ('command_timeout',),
              doc='SIGKILL of the fsmva process'),
@@ -247,22 +250,25 @@ def stop_recorder(proc, timeout: float = 20.0) -> int:
     return proc.returncode
 
 
-SAMPLE_TOPICS = ('/cdlr/encoders', '/cdlr/tensions', '/cdlr/sim/true_position')
-
-
 def bag_summary(path: str, steps: int, brake_ns: int | None) -> dict:
     """What the bag holds, checked against the driver's step count."""
+    from cdlr_sim import ros_common as rc
     bag = read_bag(path)
     counts = {t: len(v) for t, v in bag.items()}
-    enc = bag.get('/cdlr/encoders', [])
+    # the driver's own samples: a burst scenario records its malformed messages on the same topics
+    driver_sample = {'/cdlr/encoders': lambda m: tuple(m.name) == rc.MOTOR_NAMES and len(m.position) == 4,
+                     '/cdlr/tensions': lambda m: tuple(m.name) == rc.CABLE_NAMES and len(m.effort) == 4,
+                     '/cdlr/sim/true_position': lambda m: m.header.frame_id == rc.BASE_FRAME}
+    samples = {t: sum(1 for _, m in bag.get(t, []) if ok(m)) for t, ok in driver_sample.items()}
+    enc = [(t, m) for t, m in bag.get('/cdlr/encoders', []) if driver_sample['/cdlr/encoders'](m)]
     stamps = np.array([m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for _, m in enc], dtype=np.int64)
     gaps = np.diff(stamps) * 1e-6 if len(stamps) > 1 else np.zeros(0)
-    out = {'counts': counts, 'steps': steps,
+    out = {'counts': counts, 'driver_samples': samples, 'steps': steps,
            'max_encoder_gap_ms': float(gaps.max()) if len(gaps) else None,
            'monotonic': bool(np.all(gaps > 0)) if len(gaps) else True,
            'covers_brake': bool(brake_ns is None or (len(stamps) and stamps[-1] >= brake_ns))}
     # complete: every control-rate sample the driver published is in the bag, in order, through the brake
-    out['complete'] = bool(all(counts.get(t) == steps + 1 for t in SAMPLE_TOPICS) and out['monotonic']
+    out['complete'] = bool(all(n == steps + 1 for n in samples.values()) and out['monotonic']
                            and out['covers_brake'] and (out['max_encoder_gap_ms'] or 0.0) <= 1.0 + 1e-6)
     return out
 
