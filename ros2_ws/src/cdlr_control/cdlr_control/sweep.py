@@ -54,7 +54,7 @@ from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 
-from cdlr_sim.cli import comma_list, json_safe
+from cdlr_sim.cli import comma_list, json_safe, load_config_or_none
 
 PROG = 'robustness_sweep'
 DEFAULT_OUT = os.path.join('results', 'sweep')
@@ -508,11 +508,8 @@ def main(argv=None) -> int:
         parser.error(f'--duration = {duration}: expected 0.05 .. 14.6 s')
     if args.workers is not None and args.workers < 1:
         parser.error(f'--workers = {args.workers}: expected >= 1')
-    from cdlr_sim.config import ConfigError, load_config
-    try:
-        cfg = load_config(args.config)
-    except ConfigError as exc:
-        print(f'{PROG}: error: {exc}', file=sys.stderr)
+    cfg = load_config_or_none(PROG, args.config)
+    if cfg is None:
         return 2
     if duration is None:
         from .controller import FsmvaController

@@ -19,7 +19,8 @@ import math
 import sys
 import time
 
-from cdlr_sim.config import ELASTIC_GROUPS, ELASTIC_SIGNS, SAFETY_PAIRINGS, ConfigError, load_config
+from cdlr_sim.cli import comma_list, load_config_or_none
+from cdlr_sim.config import ELASTIC_GROUPS, ELASTIC_SIGNS, SAFETY_PAIRINGS
 
 from .workspace import MAP_QUANTITIES, SHARE_THRESHOLDS, section_maps, workspace_constants
 
@@ -133,16 +134,11 @@ def main(argv=None) -> int:
     """Console entry point; returns the exit code (2 on bad input, with a one-line message)."""
     parser = _parser()
     args = parser.parse_args(argv)
-    groups = [g.strip() for g in args.groups.split(',') if g.strip()]
-    bad = [g for g in groups if g not in ELASTIC_GROUPS]
-    if bad or not groups:
-        parser.error(f'--groups: unknown group(s) {bad}; expected a subset of {list(ELASTIC_GROUPS)}')
+    groups = comma_list(parser, args.groups, ELASTIC_GROUPS, 'groups')
     if not (math.isfinite(args.resolution) and 1e-3 <= args.resolution <= 0.5):
         parser.error(f'--resolution = {args.resolution}: expected a spacing in [0.001, 0.5] m')
-    try:
-        config = load_config(args.config)
-    except ConfigError as exc:
-        print(f'{PROG}: error: {exc}', file=sys.stderr)
+    config = load_config_or_none(PROG, args.config)
+    if config is None:
         return 2
     t0 = time.perf_counter()
     res = analyse(config, groups, args.elastic_sign, args.resolution,

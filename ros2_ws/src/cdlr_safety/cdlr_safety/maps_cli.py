@@ -46,9 +46,8 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
-from cdlr_sim.cli import comma_list, json_safe
-from cdlr_sim.config import (ELASTIC_GROUPS, ELASTIC_SIGNS, SAFETY_PAIRINGS, ConfigError, config_from_dict,
-                             load_config)
+from cdlr_sim.cli import comma_list, json_safe, load_config_or_none
+from cdlr_sim.config import ELASTIC_GROUPS, ELASTIC_SIGNS, SAFETY_PAIRINGS, config_from_dict
 
 from . import analysis_cli
 from .workspace import MAP_QUANTITIES, SHARE_THRESHOLDS, clear_cache, section_maps, workspace_constants
@@ -698,10 +697,8 @@ def main(argv=None) -> int:
         parser.error(f'--resolution = {args.resolution}: expected a spacing in [0.001, 0.5] m')
     if args.workers is not None and args.workers < 1:
         parser.error(f'--workers = {args.workers}: expected >= 1')
-    try:
-        config = load_config(args.config)
-    except ConfigError as exc:
-        print(f'{PROG}: error: {exc}', file=sys.stderr)
+    config = load_config_or_none(PROG, args.config)
+    if config is None:
         return 2
     try:
         os.makedirs(args.out, exist_ok=True)

@@ -15,6 +15,18 @@ def comma_list(parser, text: str, allowed, what: str) -> list[str]:
     return list(dict.fromkeys(items))
 
 
+def load_config_or_none(prog: str, path):
+    """The robot configuration at path (None: packaged), or None after a one-line error on stderr."""
+    import sys
+
+    from .config import ConfigError, load_config
+    try:
+        return load_config(path)
+    except ConfigError as exc:
+        print(f'{prog}: error: {exc}', file=sys.stderr)
+        return None
+
+
 def json_safe(obj):
     """Plain JSON types for numpy scalars/arrays; non-finite floats become null."""
     if isinstance(obj, dict):
