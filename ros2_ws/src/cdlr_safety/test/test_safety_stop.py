@@ -112,6 +112,8 @@ def test_loss_of_motor_commands_brakes_within_the_timeout(domain_id):
     topics = {**TOPICS, rc.DRIVER_DIAGNOSTICS: DiagnosticArray, rc.MOTOR_COMMAND: JointState}
     with GraphRun(domain_id, 'e1_variable.yaml', overrides, topics=topics, latched_topics=LATCHED) as g:
         assert g.spin_until(lambda: len(g.messages[rc.MOTOR_COMMAND]) > 500, 60), g.logs()
+        # the latched brake state reaches the probe on its own discovery, not with the commands
+        g.spin_until(lambda: latest(g, rc.BRAKE) is not None, 10)
         assert latest(g, rc.BRAKE) is False, g.logs()
         g.procs['controller'].kill()
         t_kill = time.monotonic()
