@@ -125,6 +125,46 @@ class InputWatchdog:
         return self.armed and not self.fresh()
 
 
+class ResponseWatchdog(InputWatchdog):
+    """Silence detector of a peer that answers this node's own samples (the supervisor's heartbeat).
+
+    Its silence is counted from the first sample it has not answered, not from
+    its last message: when this process stalls, no sample goes out and there
+    is nothing to answer, so the stall is not taken for the peer's silence
+    (in simulation the plant stands still with the driver; on a robot the
+    driver's own stall is the drive's hardware watchdog's to catch). A dead
+    peer is still a stop `timeout` after the first sample it left unanswered
+    (at most one period later than after its last message: a heartbeat that
+    crosses the next sample clears that sample too).
+    """
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.pending_since: float | None = None     # clock() of the first unanswered sample
+
+    def sample_sent(self) -> None:
+        if self.pending_since is None:
+            self.pending_since = self.clock()
+
+    def feed(self) -> bool:
+        first = super().feed()
+        self.pending_since = None
+        return first
+
+    def age(self) -> float:
+        """Ticks the oldest unanswered sample has waited (0 when every sample is answered)."""
+        return 0.0 if self.pending_since is None else self.clock() - self.pending_since
+
+    def gap(self) -> float:
+        """Ticks since the peer's last message."""
+        return self.clock() - self.last
+
+    def credit(self, stalled: float) -> None:
+        """This process was not running for `stalled` ticks: the peer is not charged with them."""
+        if self.pending_since is not None and stalled > 0:
+            self.pending_since = min(self.clock(), self.pending_since + stalled)
+
+
 class DriverCore:
     """All decisions of the simulated hardware driver, fed with plain values.
 
@@ -161,8 +201,8 @@ class DriverCore:
         self.command_watchdog = InputWatchdog('awaiting_first_command', 'command_timeout',
                                               s.command_timeout_periods, lambda: self.step_index,
                                               seconds_per_tick=s.period)
-        self.heartbeat_watchdog = InputWatchdog('awaiting_first_heartbeat', 'heartbeat_timeout',
-                                                s.heartbeat_timeout, monotonic, enabled=s.heartbeat_watched)
+        self.heartbeat_watchdog = ResponseWatchdog('awaiting_first_heartbeat', 'heartbeat_timeout',
+                                                   s.heartbeat_timeout, monotonic, enabled=s.heartbeat_watched)
         # lockstep
         self.sample_stamp_ns = self.t_ns   # stamp of the last published sensor sample
         self.silent_peers: set[str] = set()
@@ -240,7 +280,8 @@ class DriverCore:
         """An S_index heartbeat; below the threshold (or NaN) it brakes at once."""
         self.heartbeats_received += 1
         if self.heartbeat_watchdog.armed:      # the measured gaps size the timeout (docs/realtime.md)
-            self.stats.add('heartbeat_gap_ms', self.heartbeat_watchdog.age() * 1e3)
+            self.stats.add('heartbeat_gap_ms', self.heartbeat_watchdog.gap() * 1e3)
+            self.stats.add('heartbeat_response_ms', self.heartbeat_watchdog.age() * 1e3)
         if self.heartbeat_watchdog.feed():
             self._release_startup_hold(self.heartbeat_watchdog.awaiting_reason)
         self.last_index = index
@@ -301,6 +342,16 @@ class DriverCore:
             self.brake.clear(reason)
             self.publish_brake(self.brake.stopped)
 
+    def own_stall(self, seconds: float) -> None:
+        """The shell's loop woke `seconds` late (this process was not running, or its step overran).
+
+        The supervisor, which answers our samples, is not charged with that time: when the whole
+        machine stalls, its answer to the last sample before the stall is due only once it runs
+        again (the supervisor skips one watchdog tick after its own stall, for the same reason).
+        """
+        self.stats.add('own_stall_ms', seconds * 1e3)
+        self.heartbeat_watchdog.credit(seconds)
+
     # ---- exclusive inputs --------------------------------------------------
     def shared_inputs(self) -> dict[str, int]:
         """Exclusive inputs with more than one publisher: reason -> publisher count."""
@@ -359,8 +410,10 @@ class DriverCore:
         return counts.commanders >= 1 and (not s.heartbeat_watched or counts.heartbeats >= 1)
 
     def sample_published(self) -> None:
-        """A sensor sample stamped `t_ns` went out: lockstep now waits for its command and heartbeat."""
+        """A sensor sample stamped `t_ns` went out: the supervisor owes it a heartbeat (lockstep waits
+        for its command and heartbeat)."""
         self.sample_stamp_ns = self.t_ns
+        self.heartbeat_watchdog.sample_sent()
 
     def lockstep_missing(self) -> list[str]:
         """Peers whose input for the current sample has not arrived (silent peers excluded)."""

@@ -58,8 +58,9 @@ PARAMS = [
     rc.Param('command_timeout_periods', 100, 'brake when no valid command for this many control periods (sized '
              'from the measured command gaps, docs/realtime.md)',
              lo=1, hi=100000),
-    rc.Param('heartbeat_timeout', 0.25, 'brake when no safety index for this long (s; sized from the measured '
-             'heartbeat gaps, docs/realtime.md); 0 disables',
+    rc.Param('heartbeat_timeout', 0.25, 'brake when a published sample has waited this long for its safety '
+             'index (s, counted from the first unanswered sample; sized from the measured heartbeat gaps, '
+             'docs/realtime.md); 0 disables',
              lo=0.0, hi=60.0),
     rc.Param('brake_on_index_below', 0.01, 'brake when the heartbeat S_index is below this; <= 0 disables',
              lo=-1.0, hi=1.0),
@@ -340,6 +341,8 @@ class DriverNode(Node):
                                    else 0.0)
             self._drain(executor)
             late = loop.wait()
+            if late > self.dt:
+                self.core.own_stall(late)
             now = time.perf_counter()
             if last is not None and stats.active:
                 stats.add('period_ms', (now - last) * 1e3)

@@ -51,6 +51,7 @@ class Harness:
         # a wall clock is the shell's to read: here period k starts at k ms
         actuation = self.core.begin_period(None if self.settings.sim_clock else self.core.step_index * PERIOD_NS)
         self.core.end_period()
+        self.core.sample_published()             # as the node does after each period
         return actuation
 
     @property
@@ -213,14 +214,54 @@ def test_a_command_each_period_keeps_the_command_watchdog_quiet():
 
 def test_heartbeat_timeout_on_the_injected_clock():
     h = Harness(heartbeat_timeout=0.1).start()
+    h.core.sample_published()                          # at t = 0: the supervisor owes its heartbeat
     h.now = 0.1
     h.command()
     assert h.period() is not None                      # exactly the timeout is still fresh
+    h.core.sample_published()                          # later samples do not restart the count
     h.now = 0.1005
     h.command()
     assert h.period() is None
     assert h.reasons == {'heartbeat_timeout'}
     assert h.core.brake.reasons['heartbeat_timeout'].value == pytest.approx(0.1005)
+    # a dead supervisor keeps the brake: the reset refuses while samples go unanswered
+    h.now = 5.0
+    h.command()
+    assert h.core.reset()[0] is False
+
+
+def test_heartbeat_silence_counts_from_the_first_unanswered_sample_not_from_a_stall_of_the_driver():
+    """The driver itself stalled 1 s (no sample went out, nothing to answer): no heartbeat_timeout."""
+    h = Harness(heartbeat_timeout=0.1).start()
+    for k in range(5):                                 # answered samples, 1 ms apart
+        h.now = k * 1e-3
+        h.core.sample_published()
+        h.core.heartbeat(0.5)
+        h.command()
+        assert h.period() is not None
+    # the sample of the last period went out; the machine stalled (driver and supervisor) for ~1 s
+    h.now = 1.0
+    h.core.own_stall(0.995)                            # the shell's loop woke this late
+    h.command()
+    assert h.period() is not None and not h.core.brake.engaged
+    h.now = 1.002
+    h.core.heartbeat(0.5)                              # the supervisor answers once it runs again
+    assert h.period() is not None and not h.core.brake.engaged
+    stats = h.core.stats.report()
+    assert stats['heartbeat_gap_ms']['max'] == pytest.approx(998.0)         # the gap the old watchdog judged
+    assert stats['heartbeat_response_ms']['max'] < 10.0                     # what this one judges
+
+
+def test_a_dead_supervisor_is_still_a_stop_despite_stalls_of_the_driver():
+    h = Harness(heartbeat_timeout=0.1).start()
+    h.period()                                         # a sample at t = 0, never answered
+    for k in range(1, 20):
+        h.now = k * 0.02
+        h.core.own_stall(0.005)                        # 5 ms of every 20 ms stalled: 15 ms charged
+        h.command()
+        h.period()
+    assert h.reasons == {'heartbeat_timeout'}
+    assert h.core.brake.reasons['heartbeat_timeout'].value == pytest.approx(0.105)   # 0.14 s - 7 x 5 ms
 
 
 def test_heartbeat_timeout_is_the_lockstep_gates_to_judge_in_lockstep():

@@ -186,6 +186,10 @@ def wall_clock(rate: float, seconds: float, node_params: dict | None = None, pro
            # what the watchdogs see: the timeouts are sized from these (docs/realtime.md)
            'heartbeat_gap_p99_ms': _pct(s, 'heartbeat_gap_ms', 'p99'),
            'heartbeat_gap_max_ms': _pct(s, 'heartbeat_gap_ms', 'max'),
+           # what the heartbeat watchdog judges: how long the oldest unanswered sample waited
+           'heartbeat_response_p99_ms': _pct(s, 'heartbeat_response_ms', 'p99'),
+           'heartbeat_response_max_ms': _pct(s, 'heartbeat_response_ms', 'max'),
+           'own_stalls': _pct(s, 'own_stall_ms', 'n'), 'own_stall_max_ms': _pct(s, 'own_stall_ms', 'max'),
            'command_gap_p99_periods': _pct(s, 'command_gap_periods', 'p99'),
            'command_gap_max_periods': _pct(s, 'command_gap_periods', 'max'),
            'brake': s.get('brake'), 'node_cpu_seconds': cpu}
@@ -459,7 +463,8 @@ def _print_wall(label, r):
     print(f"{label}: achieved {f(r['achieved_rate_hz'], 1)} Hz, period p50/p99/max {f(r['period_p50_ms'])}/"
           f"{f(r['period_p99_ms'])}/{f(r['period_max_ms'])} ms (jitter p99 {f(r['jitter_p99_ms'])} ms), "
           f"missed {r['missed_deadlines']}, sensor->applied p50/p99 {f(r['sensor_to_applied_p50_ms'])}/"
-          f"{f(r['sensor_to_applied_p99_ms'])} ms, gaps max: heartbeat {f(r['heartbeat_gap_max_ms'], 1)} ms, "
+          f"{f(r['sensor_to_applied_p99_ms'])} ms, gaps max: heartbeat {f(r['heartbeat_gap_max_ms'], 1)} ms "
+          f"(response {f(r['heartbeat_response_max_ms'], 1)} ms), "
           f"command {f(r['command_gap_max_periods'], 0)} periods, brake {sorted(r['brake'] or {}) or '-'}", flush=True)
 
 
@@ -480,7 +485,8 @@ def run_condition(args, label: str) -> dict:
             _print_wall(f'[{label}] wall {rate:.0f} Hz #{k + 1}', r)
         res[f'wall_{int(rate)}hz'] = {'runs': runs, 'median': {key: _median(runs, key) for key in (
             'achieved_rate_hz', 'period_p99_ms', 'jitter_p99_ms', 'missed_deadlines', 'sensor_to_applied_p50_ms',
-            'sensor_to_applied_p99_ms', 'period_max_ms', 'heartbeat_gap_max_ms', 'command_gap_max_periods')}}
+            'sensor_to_applied_p99_ms', 'period_max_ms', 'heartbeat_gap_max_ms', 'heartbeat_response_max_ms',
+            'command_gap_max_periods')}}
     if 'estop' in measure:
         runs = []
         for k in range(args.repeat):
