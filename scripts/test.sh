@@ -1,6 +1,10 @@
 #!/usr/bin/env bash
 # The test command: set up (idempotent), build, run every test.
 # Extra arguments go to pytest, e.g. `bash scripts/test.sh -k statics -x`.
+# The suite runs on one pytest-xdist worker per core (at most 8; CDLR_TEST_WORKERS=N to choose,
+# 0 for a single process): the DDS tests reserve their own domains, and a graph test keeps only
+# 0.8-1.4 of two cores busy (discovery, the lockstep hand-over), so two run side by side
+# (docs/testing.md#time).
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 bash "$ROOT/scripts/bootstrap.sh"
@@ -8,4 +12,8 @@ bash "$ROOT/scripts/bootstrap.sh"
 . "$ROOT/scripts/env.sh"
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 cd "$ROOT"
+workers="${CDLR_TEST_WORKERS:-$(n=$(nproc); echo $((n > 8 ? 8 : n)))}"
+if [ "$workers" -gt 0 ]; then
+  exec python -m pytest -n "$workers" --dist loadscope "$@"
+fi
 exec python -m pytest "$@"

@@ -66,8 +66,10 @@ class Scenario:
 
 
 SCENARIOS = {s.name: s for s in [
-    Scenario('cable_break', 'param', {'fault.cable_break': 2}, ('slack_cable',), ('estop', 'index_below_threshold'),
-             doc='cable 2 force 0 in the plant, its load cell ~0'),
+    # which the supervisor sees first depends on the instant of the break (injected at a wall time): the
+    # load cell's lag (sensors.LoadCell) or the drum's free run in the encoder pose drops the index
+    Scenario('cable_break', 'param', {'fault.cable_break': 2}, ('slack_cable', 'index_below_threshold'),
+             ('estop', 'index_below_threshold'), doc='cable 2 force 0 in the plant, its load cell ~0'),
     Scenario('tracker_occlusion', 'param', {'fault.tracker_occlusion': True}, ('stale_optical_position',),
              ('estop',), doc='no tracker messages'),
     Scenario('tracker_freeze', 'param', {'fault.tracker_freeze': True}, ('tracker_freeze', 'tracker_disagreement'),

@@ -1,8 +1,8 @@
 """Experiments runner end to end: real graph (lockstep, DDS), one bag per run, metrics from the bags.
 
 CI-short: E1 large, medium and small for 3 s, E1 variable for 9 s, E2 group none for 6.5 s (line and the
-start of the small circle), run 2 at a time by one module fixture.  CDLR_FULL=1 adds the 32 s E2
-run (small circle vs the start of the large one, steps at 25 and 30 s).
+start of the small circle), run 2 at a time by one module fixture (1 at a time beside another pytest-xdist
+worker).  CDLR_FULL=1 adds the 32 s E2 run (small circle vs the start of the large one, steps at 25 and 30 s).
 """
 import json
 import os
@@ -30,7 +30,10 @@ def _cli(*args, timeout=300):
 @pytest.fixture(scope='module')
 def short_runs(tmp_path_factory):
     out = str(tmp_path_factory.mktemp('experiments'))
-    runs = run_experiments(catalog.resolve(list(SHORT)), out, jobs=2, durations=SHORT, report=True)
+    # two graphs at a time; one when the suite runs on several workers (scripts/test.sh): the other
+    # worker runs graphs of its own, and more than two at once on two cores starve the recorders
+    jobs = 1 if os.environ.get('PYTEST_XDIST_WORKER') else 2
+    runs = run_experiments(catalog.resolve(list(SHORT)), out, jobs=jobs, durations=SHORT, report=True)
     return out, {r.exp.name: r for r in runs}
 
 

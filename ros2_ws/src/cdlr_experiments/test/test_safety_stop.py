@@ -85,7 +85,10 @@ def test_transient_fault_stop_is_reset_only_after_safe_time(domain_id):
         assert latest(g, rc.ESTOP) is False
         bad = g.probe.create_publisher(JointState, rc.TENSIONS, rc.CONTROL_QOS)
         g.spin_for(0.5)
-        for _ in range(20):
+        # the burst lasts until the stop (at most 5 s): the supervisor acts on the newest tension sample
+        # only, so on a loaded machine the driver's next sample may replace a NaN one before it is taken
+        burst_end = time.monotonic() + 5.0
+        while latest(g, rc.ESTOP) is not True and time.monotonic() < burst_end:
             m = JointState(name=list(rc.CABLE_NAMES), effort=[float('nan')] * 4)
             m.header.stamp = g.probe.get_clock().now().to_msg()
             bad.publish(m)
