@@ -37,8 +37,8 @@ class DriverSettings:
     lockstep: bool = False                  # sim clock: a sample advances only when its inputs arrived
     command_reject_factor: float = 2.0
     command_velocity_max: float = 200.0
-    command_timeout_periods: int = 100
-    heartbeat_timeout: float = 0.25         # s; 0 disables the heartbeat watchdog
+    command_timeout_periods: int = 500
+    heartbeat_timeout: float = 0.5          # s; 0 disables the heartbeat watchdog
     brake_on_index_below: float = 0.01      # <= 0 disables
     lockstep_wait_timeout: float = 0.5      # wall s
     exclusive_inputs: bool = True

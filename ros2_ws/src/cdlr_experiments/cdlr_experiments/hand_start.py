@@ -58,6 +58,7 @@ class HandStartResult:
     wall_s: float = 0.0
     ok: bool = False
     logs: str = ''
+    driver_timing: dict = field(default_factory=dict)   # the driver's longest period, stall, heartbeat waits
 
 
 def _kv(msg) -> dict:
@@ -118,8 +119,11 @@ def run_hand_start(domain_id: int, seed: int, cycle: float = 14.6, max_delay: fl
             for key, delay in zip(order, delays):
                 spin_for(probe, delay)
                 spec = NODES[key]
+                node_params = dict((params or {}).get(key) or {})
+                if key == 'driver':     # its timing report, written at exit (no effect on the run)
+                    node_params.setdefault('stats_file', os.path.join(workdir, 'driver_stats.json'))
                 procs[key] = NodeProcess(spec.package, spec.executable, domain_id, workdir=workdir, name=key,
-                                         params=(params or {}).get(key), node_name=spec.node_name)
+                                         params=node_params or None, node_name=spec.node_name)
 
             def alive():
                 return all(p.alive() for p in procs.values())
@@ -146,6 +150,7 @@ def run_hand_start(domain_id: int, seed: int, cycle: float = 14.6, max_delay: fl
                 echo_proc.stop()
             for key in reversed(list(procs)):
                 res.exit_codes[key] = procs[key].stop()
+    res.driver_timing = _driver_timing(os.path.join(workdir, 'driver_stats.json'))
     res.t_ref_reached = state['t_ref']
     res.stop = state['stop']
     res.wall_s = time.monotonic() - t0
@@ -153,6 +158,21 @@ def run_hand_start(domain_id: int, seed: int, cycle: float = 14.6, max_delay: fl
     if not res.ok:
         res.logs = '\n'.join(f'--- {k} ---\n{p.output()[-3000:]}' for k, p in procs.items())
     return res
+
+
+def _driver_timing(path: str) -> dict:
+    """The driver's own view of the try: its longest stall and what the heartbeat watchdog saw (ms)."""
+    try:
+        with open(path, encoding='utf-8') as f:
+            stats = json.load(f)
+    except (OSError, ValueError):
+        return {}
+    out = {}
+    for name in ('period_ms', 'own_stall_ms', 'heartbeat_gap_ms', 'heartbeat_response_ms'):
+        if name in stats:
+            out[f'{name[:-3]}_max_ms'] = round(stats[name]['max'], 2)
+            out[f'{name[:-3]}_n'] = stats[name]['n']
+    return out
 
 
 def main(argv=None) -> int:
@@ -175,7 +195,8 @@ def main(argv=None) -> int:
         runs.append({**asdict(r), 'load_avg_before': list(load)})
         print(f"try {k + 1}: {'OK' if r.ok else 'FAILED'}: order {r.order}, delays {r.delays_s} s, released after "
               f"{r.released_after_s and round(r.released_after_s, 2)} s, t_ref {r.t_ref_reached:.2f} s, echo at "
-              f"{r.echo_started_at_t_ref}, stop {r.stop or '-'}, exit {r.exit_codes}, load {load[0]:.1f}", flush=True)
+              f"{r.echo_started_at_t_ref}, stop {r.stop or '-'}, exit {r.exit_codes}, load {load[0]:.1f}, "
+              f"driver {r.driver_timing}", flush=True)
         if not r.ok:
             print(r.logs[-4000:])
     ok = sum(r['ok'] for r in runs)

@@ -42,8 +42,9 @@ PARAMS = [
     rc.Param('lockstep', False, 'lockstep simulation: evaluate every sample (else only the newest)'),
     rc.Param('sync_mode', 'exact', 'exact: pair encoders and tensions with equal stamps; latest: use latest tensions',
              choices=('exact', 'latest')),
-    rc.Param('sensor_timeout', 0.25, 'stop when encoders or tensions are silent this long (wall s; sized from '
-             'the measured stream gaps, docs/realtime.md)', lo=0.001, hi=60.0),
+    rc.Param('sensor_timeout', 0.5, 'stop when encoders or tensions are silent this long (wall s; above the '
+             "middleware's 333 ms publish stalls and the measured stream gaps, docs/realtime.md)",
+             lo=0.001, hi=60.0),
     rc.Param('slack_threshold', 1.0, 'a measured tension below this is a slack cable (N)', lo=0.0, hi=1000.0),
     rc.Param('tracker_disagreement', 0.003, 'stop when the tracker and the encoder kinematics at the tracker\'s '
              'measurement time differ by more (m)', lo=0.0, hi=10.0),
