@@ -123,11 +123,13 @@ def test_loss_of_motor_commands_brakes_within_the_timeout(domain_id, tmp_path):
         g.procs['controller'].kill()
         n_cmd = len(g.messages[rc.MOTOR_COMMAND])
         assert g.spin_until(lambda: latest(g, rc.BRAKE) is True, 5), g.logs()
-        g.spin_until(lambda: 'command_timeout' in {v.key: v.value for v in
-                                                   g.messages[rc.DRIVER_DIAGNOSTICS][-1].status[0].values}
-                     .get('brake_reasons', ''), 5)
-        reasons = {v.key: v.value for v in g.messages[rc.DRIVER_DIAGNOSTICS][-1].status[0].values}['brake_reasons']
-        assert 'command_timeout' in reasons
+
+        def brake_reasons():
+            # the probe may still be behind on the diagnostics (it takes five 500 Hz streams in Python)
+            last = g.latest(rc.DRIVER_DIAGNOSTICS)
+            return {v.key: v.value for v in last.status[0].values}.get('brake_reasons', '') if last else ''
+        g.spin_until(lambda: 'command_timeout' in brake_reasons(), 15)
+        assert 'command_timeout' in brake_reasons(), g.logs()
         P = np.array([(m.point.x, m.point.y, m.point.z) for m in g.messages[rc.TRUE_POSITION][-300:]])
         assert np.linalg.norm(P - P[-1], axis=1).max() < 5e-3
     # the driver's own instant of the brake (its stats, written at shutdown), not the probe's receipt: the
