@@ -135,10 +135,15 @@ def test_loss_of_motor_commands_brakes_within_the_timeout(domain_id, tmp_path):
     # the driver's own instant of the brake (its stats, written at shutdown), not the probe's receipt: the
     # probe takes five 500 Hz streams in Python and lags behind them by seconds on a loaded machine
     with open(stats_file, encoding='utf-8') as f:
-        marks = json.load(f)['marks']
-    latency = (marks['brake_command_timeout_wall_ns'] - t_kill_ns) * 1e-9
-    print(f'controller killed -> driver braked after {latency * 1e3:.1f} ms (timeout 25 periods = 50 ms); '
-          f'last command seen by the probe #{n_cmd}')
-    # kill -9 is asynchronous and the 50 ms count starts at the last command received; a generous bound
-    # (the benchmark reports the distribution), far below what the probe's receipt would allow
-    assert 0.0 < latency < 0.5
+        stats = json.load(f)
+    latency = (stats['marks']['brake_command_timeout_wall_ns'] - t_kill_ns) * 1e-9
+    stalled = stats.get('own_stall_ms', {}).get('max', 0.0) * 1e-3
+    print(f'controller killed -> driver braked after {latency * 1e3:.1f} ms (timeout 25 periods = 50 ms; the '
+          f"driver's own longest stall {stalled * 1e3:.1f} ms); last command seen by the probe #{n_cmd}")
+    # the watchdog itself: 25 of the driver's own periods (2 ms) without a valid command
+    assert stats['brake']['command_timeout']['value'] <= 25 * 0.002 + 0.004, stats['brake']
+    # wall time: kill -9 is asynchronous and the count starts at the last command received, a generous bound
+    # (the benchmark reports the distribution). Right after a peer is killed the middleware can stall the
+    # driver itself for seconds (measured 2.7 s under the suite's load: Fast DDS's shared-memory transport,
+    # docs/realtime.md); the driver's own stall is not the watchdog's to shorten
+    assert 0.0 < latency < 0.5 + stalled
