@@ -7,9 +7,11 @@ cycle with no stop. CI runs a 4 s cycle twice (two start orders); the full
 14.6 s cycle, 10 tries, is `python -m cdlr_experiments.hand_start -n 10`
 (docs/realtime.md reports it).
 
-The shared 2-core VM this runs on stalls a process now and then for 0.1-0.3 s
-(measured, docs/realtime.md), longer than the watchdogs allow: that is a stop
-the machine causes, not the start-up. A start-up defect (an order that
+The shared 2-core VM this runs on stalls a process now and then (0.1-0.3 s
+from the host, 333 ms in the middleware when a peer joins, seconds after a
+peer is killed: docs/realtime.md), and beside another test worker more often;
+a stall beyond the 0.5 s watchdogs is a stop the machine causes, not the
+start-up. A start-up defect (an order that
 brakes, a reference that runs while the drums are held) fails every try, so a
 case passes when one of up to three tries runs clean; every try's outcome is
 printed.
