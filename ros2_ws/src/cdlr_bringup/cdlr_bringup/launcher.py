@@ -31,6 +31,7 @@ from .session import (
     check_session,
     load_session,
     prepare_driver,
+    prepare_recorder,
     resolve_executable,
     session_path,
     write_params,
@@ -175,6 +176,7 @@ def checked_session(args) -> tuple[dict, dict]:
     # the monitor subscribes to the truth; a recorder to everything
     prepare_driver(graph, params, sensor_monitors=int(bool(graph['record'])),
                    truth_monitors=1 + int(bool(graph['record'])))
+    prepare_recorder(graph, params)     # the bag names the robot the session ran on
     return graph, params
 
 

@@ -161,6 +161,51 @@ def prepare_driver(graph: dict, params: dict, sensor_monitors: int = 0, truth_mo
         section.setdefault(name, value)
 
 
+# Whose robot file a recording names: the first of these in the session (the model it ran on).
+ROBOT_IDENTITY_NODES = ('controller', 'supervisor', 'driver')
+
+
+def robot_identity(graph: dict, params: dict) -> dict[str, str]:
+    """The robot the session runs on, as a bag's custom_data (cdlr_calibration.bagdata.recorded_robot reads
+    it): the robot file of its controller (else its supervisor, else its driver) loaded as that node loads
+    it - the file (absolute), its robot_overrides if any, the fingerprint (cdlr_model.config) and the whole
+    configuration (JSON). {} for a session without such a node. After check_session."""
+    import json
+
+    import cdlr_common as rc
+    from cdlr_model.config import resolve_config_path
+
+    from .validation import node_values
+    key = next((k for k in ROBOT_IDENTITY_NODES if k in graph['nodes']), None)
+    if key is None:
+        return {}
+    node = NODES[key].node_name
+    values = node_values(params, node)
+    config = rc.load_robot_config(values)
+    identity = {'robot.node': node,
+                'robot.file': os.path.abspath(resolve_config_path(values['robot_config'] or None)),
+                'robot.fingerprint': config.fingerprint(),
+                'robot.config': json.dumps(config.to_dict(), sort_keys=True, separators=(',', ':'))}
+    if values['robot_overrides']:
+        identity['robot.overrides'] = str(values['robot_overrides'])
+    return identity
+
+
+def prepare_recorder(graph: dict, params: dict) -> None:
+    """With a recording: the robot identity into graph['record_args'] as `--custom-data` items (into the
+    session's own --custom-data when it gives one). After check_session."""
+    if not graph['record']:
+        return
+    items = [f'{k}={v}' for k, v in robot_identity(graph, params).items()]
+    args = [str(a) for a in graph['record_args']]
+    if items and '--custom-data' in args:
+        at = args.index('--custom-data') + 1
+        args[at:at] = items
+    elif items:
+        args += ['--custom-data', *items]
+    graph['record_args'] = args
+
+
 def check_session(graph: dict, params: dict, where: str = 'session') -> None:
     """Refuse, before any node starts, what a node would refuse or silently ignore (cdlr_bringup.validation):
     the duration, unknown parameter names, values of the wrong type or out of range, and what the

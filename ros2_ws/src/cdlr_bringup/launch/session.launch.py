@@ -40,6 +40,7 @@ from cdlr_bringup.session import (
     check_session,
     load_session,
     prepare_driver,
+    prepare_recorder,
     resolve_executable,
     session_path,
     write_params,
@@ -62,6 +63,7 @@ def _session(context):
     domain = _domain(LaunchConfiguration('domain').perform(context))
     prepare_driver(graph, params, sensor_monitors=int(bool(graph['record'])),
                    truth_monitors=1 + int(bool(graph['record'])))
+    prepare_recorder(graph, params)              # the bag names the robot the session ran on
     tmp = tempfile.mkdtemp(prefix='cdlr_launch_')
     params_file = write_params(params, os.path.join(tmp, 'params.yaml'))
 

@@ -6,8 +6,9 @@
 Reads the encoders, load cells and tracker of BAG (cdlr_calibration.bagdata), finds the static
 holds, fits (cdlr_calibration.pipeline) and writes the robot file (cdlr_calibration.output)
 and the report (default: OUT with .report.yaml). A bag that cannot calibrate (empty, a
-missing stream, a cable slack throughout, too few poses) is refused with exit code 2 and a
-message naming what is missing; nothing is written then.
+missing stream, a cable slack throughout, too few poses, recorded with another robot file
+than --robot: pipeline.check_robot) is refused with exit code 2 and a message naming what
+is missing; nothing is written then.
 """
 from __future__ import annotations
 
@@ -44,14 +45,18 @@ def _report_path(out: str, report: str | None) -> str:
 
 def main(argv=None) -> int:
     args = _parser().parse_args(argv)
-    from cdlr_model.config import ConfigError, load_config
+    from cdlr_model.config import ConfigError, load_config, resolve_config_path
 
-    from .bagdata import read_bag
+    from .bagdata import read_bag, recorded_robot
     from .estimator import CalibrationError, FitOptions
     from .output import format_report, report_dict, write_report, write_robot_yaml
-    from .pipeline import DEFAULT_PRIORS, MIN_POSES, calibrate_recording
+    from .pipeline import DEFAULT_PRIORS, MIN_POSES, calibrate_recording, check_robot
+    robot_file = os.path.abspath(resolve_config_path(args.robot))
     try:
         nominal = load_config(args.robot)
+        robot_messages = check_robot(recorded_robot(args.bag), nominal, robot_file, args.bag)
+        for text in robot_messages:
+            print(f'{PROG}: {text}', file=sys.stderr)
         rec = read_bag(args.bag)
         fixed = tuple(args.fix) + (('pulley_radius',) if args.pulley_model == 'point' else ())
         options = FitOptions(fixed=fixed, priors={} if args.no_priors else dict(DEFAULT_PRIORS))
@@ -68,7 +73,9 @@ def main(argv=None) -> int:
               file=sys.stderr)
         return 2
     report = _report_path(args.out, args.report)
-    write_report(report, report_dict(outcome, args.bag))
+    robot = {'file': robot_file, 'fingerprint': nominal.fingerprint(),
+             'checked': next((t for t in robot_messages if t.startswith('warning:')), 'the bag was recorded with it')}
+    write_report(report, {**report_dict(outcome, args.bag), 'robot': robot})
     print(f'wrote {args.out} and {report}')
     return 0
 

@@ -1,6 +1,7 @@
 """One calibration from a recording: holds -> checked poses -> fit and validation poses -> fit -> validation.
 
     outcome = calibrate_recording(rec, config)            # raises CalibrationError saying what is missing
+    messages = check_robot(recorded_robot(bag), config, robot_file, bag)   # refuses another robot's bag
     outcome.result (estimator.FitResult), outcome.validation, outcome.fit_poses, outcome.validation_poses
 
 Validation poses: when the holds match the excitation plan's poses (within MATCH m; the
@@ -8,12 +9,14 @@ default session's plan), its validation poses; otherwise every VALIDATION_EVERY-
 """
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from cdlr_model.config import RobotConfig
+from cdlr_model.config import ConfigError, RobotConfig, config_from_dict
 
+from .bagdata import RecordedRobot
 from .estimator import CalibrationError, FitOptions, FitResult, fit, validate
 from .excitation import ExcitationPlan, default_plan
 from .holds import Recording, average_holds, detect_holds
@@ -46,6 +49,72 @@ def check_recording(rec: Recording) -> None:
                                     ('optical tracker', rec.tracker_time)) if np.asarray(t).size == 0]
     if missing:
         raise CalibrationError(f'no samples of the {" and the ".join(missing)}: cannot calibrate')
+
+
+def _flat(data: dict, prefix: str = '') -> dict:
+    out = {}
+    for key, value in data.items():
+        name = f'{prefix}.{key}' if prefix else str(key)
+        if isinstance(value, dict) and value:
+            out.update(_flat(value, name))
+        else:
+            out[name] = value
+    return out
+
+
+def robot_differences(a: dict, b: dict, most: int = 6) -> str:
+    """The dotted keys in which two robot files' YAML forms differ ('geometry.pulleys, end_effector.mass')."""
+    fa, fb = _flat(a), _flat(b)
+    keys = [k for k in sorted(set(fa) | set(fb)) if fa.get(k, '<absent>') != fb.get(k, '<absent>')]
+    # a calibration section differs key by key; name it once
+    keys = sorted({'calibration' if k.startswith('calibration.') else k for k in keys})
+    text = ', '.join(keys[:most])
+    return text + (f' and {len(keys) - most} more' if len(keys) > most else '')
+
+
+def check_robot(recorded: RecordedRobot | None, config: RobotConfig, robot_file: str, bag: str) -> list[str]:
+    """Refuse a bag recorded on another robot file than `config` (the nominal file given, at robot_file):
+    CalibrationError naming both and the fix. The identity compared is the robot file the session's
+    controller ran on (docs/calibration.md). Returns what to tell the user otherwise: a warning when the
+    bag does not say (an older bag), a note when the file given is a calibrated one."""
+    messages = []
+    if config.calibration is not None:
+        messages.append(f'note: --robot {robot_file} is a calibrated robot file (it has a calibration section): '
+                        f'the fit starts from its geometry and writes a new calibration section in place of its '
+                        f'own (the bag\'s readings are raw: nothing is compounded)')
+    if recorded is None:
+        messages.insert(0, f'warning: bag {bag} does not say which robot file its session ran on (recorded '
+                           f'before the session launcher wrote it into the bag\'s custom_data, or by another '
+                           f'recorder): the robot could not be checked; make sure --robot ({robot_file}) is the '
+                           f'file the session\'s controller ran on')
+        return messages
+    given = config.fingerprint()
+    if recorded.fingerprint == given:
+        return messages
+    theirs = None
+    if recorded.config is not None:
+        try:
+            theirs = config_from_dict(recorded.config)
+        except (ConfigError, ValueError, TypeError, KeyError) as exc:
+            messages.insert(0, f'warning: bag {bag} names robot file {recorded.file} (fingerprint '
+                               f'{recorded.fingerprint}) in a form this version cannot load ({exc}): the robot '
+                               f'could not be checked against --robot {robot_file} (fingerprint {given})')
+            return messages
+        if theirs.fingerprint() == given:     # the same robot; the fingerprint's form changed since
+            return messages
+    ran_on = recorded.file + (f" with robot_overrides '{recorded.overrides}'" if recorded.overrides else '')
+    differ = f'; they differ in {robot_differences(theirs.to_dict(), config.to_dict())}' if theirs else ''
+    if recorded.overrides:
+        fix = f'pass --robot a copy of {recorded.file} with those robot_overrides merged in'
+    elif os.path.abspath(robot_file) == os.path.abspath(recorded.file):
+        fix = (f'{robot_file} has changed since the recording: pass --robot the version it was recorded with '
+               f'(fingerprint {recorded.fingerprint})')
+    else:
+        fix = f'pass --robot {recorded.file} (the file it was recorded with)'
+    whose = f"{recorded.node}'s robot_config, " if recorded.node else ''
+    raise CalibrationError(f'bag {bag} was recorded with another robot file: its session ran on {ran_on} '
+                           f'({whose}fingerprint {recorded.fingerprint}), --robot is {robot_file} (fingerprint '
+                           f'{given}){differ}; {fix}')
 
 
 def split_validation(poses: PoseSet, plan: ExcitationPlan | None) -> tuple[np.ndarray, str]:
