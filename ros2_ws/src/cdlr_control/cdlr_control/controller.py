@@ -62,6 +62,7 @@ from cdlr_model.validation import ParameterSpec, ValidationError, check_fields, 
 from .admittance import ADMITTANCE_PARAMETERS, AdmittanceController, AdmittanceParams, validate_admittance_params
 from .force_estimator import ACCEL_SOURCES, FILTER_ORDERS, ForceEstimator
 from .presets import CONFIGURATIONS, PRESETS, admittance_preset
+from .pretension_start import READY, PretensionStart, PretensionStartParams, StartDecision, TensionRamp
 from .sliding_mode import SLIDING_MODE_PARAMETERS, FuzzySlidingMode, SlidingModeParams, validate_sliding_mode_params
 
 ADMITTANCE_CONFIGURATIONS = CONFIGURATIONS + ('custom',)
@@ -93,12 +94,18 @@ class ControllerParams:
     limb_length: float = 0.0              # m, hip to cuff of a limb hinged at limb_hip; 0 = no limb (a free point)
     limb_hip: tuple = (0.25, 0.84, 1.2)   # m, the hip joint centre (E1's)
     limb_floor: float = 15.0              # N, pretension floor of every cable with a limb (limb_margins)
+    limb_cuff_mass: float = 1.0           # kg, with a limb: what the cables carry of their own (the cuff, weighed)
     limb_pretension_gain: float = 1e-3    # m/(N s), the loop of the pretension on the measured tensions
     limb_pretension_max: float = 0.03     # m, clamp of the commanded offset along the limb
     limb_pretension_ramp: float = 1.0     # s, the floor ramps from the first measured tensions over this
     limb_internal_gain: float = 5e-4      # m/(N s), the loop of the internal force (null vector n)
     limb_internal_max: float = 0.002      # m, clamp of its cable-length offset
     limb_home_at_start: bool = True       # with a limb: the first step homes the encoders at the start pose
+    limb_start: bool = True               # with a limb: pretension from hanging before any motion (torque mode)
+    limb_start_margin: float = 3.0        # N, pretensioned = every measured tension >= limb_floor - this
+    limb_start_dwell: float = 0.5         # s, ... for this long before the reference starts
+    limb_start_timeout: float = 5.0       # s from the first sample, else the start fails (no more commands)
+    limb_start_ramp: float = 1.0          # s, the torque-mode ramp from the hanging tensions to the plan
 
 
 _DEFAULT = ControllerParams()
@@ -168,6 +175,11 @@ CONTROLLER_PARAMETERS = (
                   'on E1 with the realistic load cells (+-2 N offset, 1 N noise) 10 N lets S_index fall below S* '
                   'for 14 of 50 hardware seeds, 15 N for none (python -m cdlr_experiments.limb_margins)', lo=0.0,
                   hi=500.0, dynamic=True),
+    ParameterSpec('limb_cuff_mass', _DEFAULT.limb_cuff_mass, 'with a limb: the mass the cables carry of their '
+                  "own, the cuff's (kg, weighed; cdlr_sim.leg's 1 kg): the force estimate and the feed-forward use "
+                  "it instead of the robot file's point mass, so F_hat is the leg's push on the cuff (the hip's "
+                  'reaction along the limb included, which the distribution leaves to the limb). The sliding-mode '
+                  "law keeps the robot file's inertia", lo=0.0, hi=100.0, lo_open=True),
     ParameterSpec('limb_pretension_gain', _DEFAULT.limb_pretension_gain, 'with a limb: gain of the loop that '
                   'moves the commanded point along the limb until the measured pretension is the planned one '
                   '(m/(N s)); 0 = open loop', lo=0.0, hi=1.0, dynamic=True),
@@ -185,6 +197,20 @@ CONTROLLER_PARAMETERS = (
                   'measured drum angles as those of the start pose (the limb hangs there): the encoders\' home '
                   'lengths are re-referenced so the position loop does not start saturated by the model\'s '
                   'length errors (pulley wrap, calibration)'),
+    ParameterSpec('limb_start', _DEFAULT.limb_start, 'with a limb: the start procedure before any motion '
+                  '(cdlr_control.pretension_start): the drives in torque mode wind the cables from hanging to '
+                  'the plan at the start pose, the reference held until every measured tension has stayed above '
+                  'limb_floor - limb_start_margin for limb_start_dwell; a failure (timeout, over-tension, a '
+                  'cable slack after it was up, a non-finite reading) ends the commands, and the driver brakes'),
+    ParameterSpec('limb_start_margin', _DEFAULT.limb_start_margin, 'with a limb: the start counts a cable as '
+                  'pretensioned at limb_floor minus this (N; the load cells\' offset 2 N + 1 N noise)', lo=0.0,
+                  hi=100.0),
+    ParameterSpec('limb_start_dwell', _DEFAULT.limb_start_dwell, 'with a limb: every cable pretensioned this '
+                  'long (s) before the reference starts', lo=0.0, hi=60.0),
+    ParameterSpec('limb_start_timeout', _DEFAULT.limb_start_timeout, 'with a limb: the start fails if not '
+                  'pretensioned within this time of the first sample (s)', lo=0.0, hi=600.0, lo_open=True),
+    ParameterSpec('limb_start_ramp', _DEFAULT.limb_start_ramp, 'with a limb: the start ramps the tensions from '
+                  'the first measured ones to the plan over this time (s)', lo=0.0, hi=60.0),
 )
 
 # The controller's whole parameter table, in the flat dotted names of set_parameters() and of
@@ -487,8 +513,10 @@ class FsmvaController:
         P0 = self.trajectory.initial_position
         self.encoder_position = EncoderPoseEstimator(Kinematics(self.config, reference_lengths=self.L0), P0,
                                                      iterations=p.fk_iterations, cable_ea=self.config.cable_ea)
+        # a limb on a hip: the cables carry the cuff; the leg is the patient, whose push F_hat estimates
+        self.m = p.limb_cuff_mass if p.limb_length > 0.0 else float(self.config.total_mass)
         self.estimator = ForceEstimator(self.config, self.dt, p.force_cutoff, p.force_accel_cutoff,
-                                        p.force_accel_source, order=p.force_filter_order)
+                                        p.force_accel_source, mass=self.m, order=p.force_filter_order)
         self.correction = np.zeros(3)
         self._tare_sum = np.zeros(3)
         self._tare_n = 0
@@ -512,6 +540,10 @@ class FsmvaController:
         self._L0 = [float(v) for v in self.L0]
         if self._pulley_frames is not None:
             self._L0_pulley = list(self._L0_pulley_base)
+        # the start on a limb (limb_start): from hanging to pretensioned before the reference starts
+        self.start_check = PretensionStart(self._start_params()) if self.limb_on and p.limb_start else None
+        self.start_ramp: TensionRamp | None = None
+        self.start_decision: StartDecision | None = None   # the latest; READY once E1 runs
         self.last_command: Command | None = None
         self.last_status: Status | None = None
         self.steps = 0
@@ -630,8 +662,14 @@ class FsmvaController:
         theta = np.asarray(theta_meas, dtype=float)
         omega = np.asarray(omega_meas, dtype=float)
         tens = self.config.measured_tensions(tensions_meas)   # load-cell gain/offset when calibrated
+        if self.start_decision is not None and self.start_decision.failed:
+            return None, self.last_status                     # a failed start commands nothing more
         if self.frozen:
             return self._frozen_step(t, tens)
+        if self.start_check is not None:
+            held = self._start_step(t, theta, tens)
+            if held is not None:
+                return held
         self._advance_reference_time(t)
         self.steps += 1
         Xd, Vd, Ad = self._reference()
@@ -726,6 +764,52 @@ class FsmvaController:
             T_ff = np.full(4, self.config.tension_min)
         T_ff = np.maximum(T_ff, 0.0)
         return T_ff, dist
+
+    # ------------------------------------------------------------------ the start on a limb (limb_start)
+    def _start_params(self) -> PretensionStartParams:
+        p, cfg = self.params, self.config
+        try:
+            return PretensionStartParams(floor=min(p.limb_floor, cfg.tension_max), margin=p.limb_start_margin,
+                                         dwell=p.limb_start_dwell, timeout=p.limb_start_timeout,
+                                         t_max=min(float(cfg.tension_max), max(100.0, 2.0 * p.limb_floor)))
+        except ValueError as exc:      # e.g. limb_floor - limb_start_margin below the slack level
+            raise ValidationError(f'limb_start_margin / limb_start_dwell / limb_start_timeout: {exc}',
+                                  'limb_start_margin') from None
+
+    def _start_step(self, t: float, theta: np.ndarray, tens: np.ndarray):
+        """While the start holds: (the torque-mode Command, Status); failed: (None, Status); ready: None."""
+        d = self.start_check.update(t, tens)
+        P0 = np.asarray(self.trajectory.initial_position, dtype=float)
+        if self.start_ramp is None and not d.failed:
+            plan = self._limb_tensions(P0, self.m * self.g).tensions    # what E1's first step distributes
+            if not np.all(np.isfinite(plan)):
+                d = self.start_check.fail('plan', f'no limb distribution at the start pose {P0.tolist()} '
+                                           f'(limb_floor {self.params.limb_floor:g} N)', d.lowest)
+            else:
+                self.start_ramp = TensionRamp(plan, self.r, ramp=self.params.limb_start_ramp)
+        self.start_decision = d
+        if d.state == READY:
+            self.start_check = None            # E1 starts now: its reference time 0 is this sample
+            return None
+        ramp = self.start_ramp
+        T_ref = ramp.reference(t) if ramp is not None and ramp.t0 is not None else tens
+        st = self._start_status(t, P0, np.asarray(T_ref, dtype=float), 'start_failed' if d.failed else 'pretension')
+        self.last_status = st
+        if d.failed:
+            self.last_command = None
+            return None, st
+        cmd = Command(stamp=t, torque=ramp.torque(t, tens), velocity_reference=None, angle_reference=theta.copy(),
+                      servo_velocity_gain=self.servo_velocity_gain)
+        st.T_ff = ramp.reference(t)
+        self.last_command = cmd
+        return cmd, st
+
+    def _start_status(self, t: float, P0: np.ndarray, T_ref: np.ndarray, mode: str) -> Status:
+        z3, nan3 = np.zeros(3), np.full(3, math.nan)
+        return Status(t=t, t_ref=0.0, X_d=P0, X_c=P0, X_cmd=P0, dX=z3, dV=z3, F_hat=z3, P_est=P0, mode=mode,
+                      M_d=nan3, B_d=nan3, K_d=nan3, S=math.nan, s_stale=False, s=np.zeros(4), eps=np.zeros(4),
+                      T_ff=T_ref, feasible=True, correction=self.correction.copy(), saturated=False, frozen=False,
+                      trajectory=self.trajectory)
 
     # ------------------------------------------------------------------ a limb on a hip (cdlr_model.limb_statics)
     def _limb_perpendicular(self, F: np.ndarray, P: np.ndarray) -> np.ndarray:

@@ -84,6 +84,7 @@ class FsmvaNode(Node):
         self.rejected = {'encoders': 0, 'tensions': 0, 'optical_position': 0, 'safety_index': 0}
         self.status_every = max(1, round(1.0 / (self.dt * p['status_rate'])))
         self.step_cost = []
+        self.start_failure_logged = False
 
         q = rc.CONTROL_QOS
         # Real time acts on the newest sample only (a backlog is stale data); lockstep needs every one.
@@ -192,15 +193,10 @@ class FsmvaNode(Node):
         self.gate.step_done()
         profiling.step()
         stamp_ns = rc.stamp_to_ns(enc.header.stamp)
-        effort = cmd.torque.tolist()
-        velocity = [] if cmd.velocity_reference is None else cmd.velocity_reference.tolist()
-        position = cmd.angle_reference.tolist()
-        if self.fast:
-            self.pub_cmd.publish(self.enc_command.encode(stamp_ns, position, velocity, effort))
+        if cmd is None:
+            self._start_failed()
         else:
-            out = JointState(name=list(rc.MOTOR_NAMES), position=position, velocity=velocity, effort=effort)
-            rc.ns_to_stamp(stamp_ns, out.header.stamp)
-            self.pub_cmd.publish(out)
+            self._publish_command(stamp_ns, cmd)
         if status is not None:
             if self.p['publish_references']:
                 self._point(self.pub_ref, stamp_ns, status.X_d)
@@ -219,6 +215,26 @@ class FsmvaNode(Node):
         self.step_cost.append(time.perf_counter() - c0)
         if len(self.step_cost) > 5000:
             self.step_cost = self.step_cost[-1000:]
+
+    def _publish_command(self, stamp_ns: int, cmd) -> None:
+        effort = cmd.torque.tolist()
+        velocity = [] if cmd.velocity_reference is None else cmd.velocity_reference.tolist()
+        position = cmd.angle_reference.tolist()
+        if self.fast:
+            self.pub_cmd.publish(self.enc_command.encode(stamp_ns, position, velocity, effort))
+        else:
+            out = JointState(name=list(rc.MOTOR_NAMES), position=position, velocity=velocity, effort=effort)
+            rc.ns_to_stamp(stamp_ns, out.header.stamp)
+            self.pub_cmd.publish(out)
+
+    def _start_failed(self) -> None:
+        """The limb's start failed (FsmvaController.start_decision): no command from now on, said once."""
+        if self.start_failure_logged:
+            return
+        self.start_failure_logged = True
+        d = self.ctrl.start_decision
+        self.get_logger().error(f'limb start failed ({d.reason}): {d.detail}; no more motor commands: the '
+                                f'driver brakes on its command watchdog')
 
     def _point(self, pub, stamp_ns: int, X):
         x, y, z = X.tolist()
@@ -249,6 +265,9 @@ class FsmvaNode(Node):
         cost = np.array(self.step_cost[-500:]) * 1e3
         kv['step_cost_ms_p50'] = f'{np.percentile(cost, 50):.4f}'
         kv['step_cost_ms_p99'] = f'{np.percentile(cost, 99):.4f}'
+        d = self.ctrl.start_decision
+        if d is not None:
+            kv['limb_start'] = d.state if not d.failed else f'failed: {d.reason}: {d.detail}'
         kv.update({f'rejected_{k}': str(v) for k, v in self.rejected.items()})
         st = DiagnosticStatus(name='cdlr_fsmva', hardware_id='cdlr',
                               level=DiagnosticStatus.WARN if (s.frozen or s.s_stale) else DiagnosticStatus.OK,

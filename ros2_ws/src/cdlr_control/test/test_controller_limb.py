@@ -9,7 +9,7 @@ from cdlr_model.limb_statics import limb_direction
 from cdlr_sim.plant import Plant
 
 HIP = np.array([0.25, 0.84, 1.2])
-LIMB = {'limb_length': 0.82008}
+LIMB = {'limb_length': 0.82008, 'limb_start': False}     # E1 from the first sample (the start: its own tests)
 
 
 @pytest.fixture(scope='module')
@@ -116,3 +116,73 @@ def test_limb_parameters_are_checked(cfg):
     assert ctrl.get_parameters()['limb_hip'] == [0.3, 0.8, 1.1]
     ctrl.set_parameters({'limb_floor': 18.0})
     assert ctrl.params.limb_floor == 18.0
+
+
+def _pretensioned(T, floor=15.0):
+    """Measured tensions after the start: the hanging ones raised to the floor."""
+    return np.maximum(T, floor)
+
+
+def test_the_start_holds_the_reference_in_torque_mode_until_every_cable_is_pretensioned(cfg):
+    ctrl, th, om, T = _start(cfg, {'limb_length': 0.82008})     # limb_start is the default with a limb
+    P0 = np.asarray(ctrl.trajectory.initial_position)
+    cmd, st = ctrl.step(0.0, th, om, T)
+    assert cmd.velocity_reference is None                       # torque mode: no velocity loop on the drives
+    assert st.mode == 'pretension' and st.t_ref == 0.0
+    np.testing.assert_allclose(st.X_d, P0)
+    np.testing.assert_allclose(cmd.torque, ctrl.r * T, rtol=1e-9)   # the ramp starts at the first tensions
+    plan = ctrl.start_ramp.plan
+    assert np.min(plan) == pytest.approx(15.0, abs=1e-6)        # the limb distribution at the start pose
+    t, up = 1e-3, _pretensioned(T)
+    while True:                                                 # every cable up: ready after the dwell (0.5 s)
+        cmd, st = ctrl.step(t, th, om, up)
+        if st.mode != 'pretension':
+            break
+        assert cmd.velocity_reference is None
+        t += 1e-3
+        assert t < 1.0
+    assert t == pytest.approx(1e-3 + 0.5 + 0.05, abs=0.06)      # dwell, plus the floor check's 50 ms low-pass
+    assert cmd.velocity_reference is not None and st.t_ref == 0.0   # E1 starts at this sample
+    assert ctrl.start_decision.state == 'ready' and ctrl.start_check is None
+    _, st2 = ctrl.step(t + 1e-3, th, om, up)
+    assert st2.t_ref == pytest.approx(1e-3)
+
+
+def test_a_failed_start_commands_nothing_more(cfg):
+    ctrl, th, om, T = _start(cfg, {'limb_length': 0.82008, 'limb_start_timeout': 0.2, 'limb_start_dwell': 0.1})
+    t, cmd = 0.0, None
+    for k in range(300):                                       # hanging throughout: never pretensioned
+        t = k * 1e-3
+        cmd, st = ctrl.step(t, th, om, T)
+        if cmd is None:
+            break
+    assert cmd is None and t == pytest.approx(0.2, abs=2e-3)
+    d = ctrl.start_decision
+    assert d.failed and d.reason == 'timeout' and 'cable' in d.detail
+    assert st.mode == 'start_failed'
+    assert ctrl.step(t + 1e-3, th, om, _pretensioned(T))[0] is None     # latched: no command ever again
+
+
+def test_a_start_with_a_cable_caught_fails_at_once(cfg):
+    ctrl, th, om, T = _start(cfg, {'limb_length': 0.82008})
+    ctrl.step(0.0, th, om, T)
+    high = T.copy()
+    high[2] = 150.0
+    cmd, _ = ctrl.step(1e-3, th, om, high)
+    assert cmd is None and ctrl.start_decision.reason == 'over_tension' and 'cable 3' in ctrl.start_decision.detail
+
+
+def test_start_parameters_are_checked(cfg):
+    with pytest.raises(ValueError, match='limb_start_margin'):
+        FsmvaController(cfg, {'limb_length': 0.82008, 'limb_floor': 3.0, 'limb_start_margin': 3.0})
+    with pytest.raises(ValueError, match='limb_start_timeout'):
+        FsmvaController(cfg, {'limb_length': 0.82008, 'limb_start_timeout': 0.0})
+    FsmvaController(cfg, {'limb_floor': 3.0, 'limb_start_margin': 3.0})     # no limb: the start does not apply
+
+
+def test_with_a_limb_the_cables_carry_the_cuff_and_the_leg_is_the_patient(cfg):
+    free = FsmvaController(cfg, {})
+    assert free.m == free.estimator.mass == cfg.total_mass == 10.0
+    limb = FsmvaController(cfg, {**LIMB, 'limb_cuff_mass': 1.5})
+    assert limb.m == limb.estimator.mass == 1.5          # the force estimate and the feed-forward
+    assert limb.smc.m == cfg.total_mass                  # the sliding-mode law keeps the robot file's inertia

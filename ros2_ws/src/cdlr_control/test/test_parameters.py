@@ -68,7 +68,9 @@ def test_static_parameters_are_the_ones_fixed_for_a_run():
     assert static == {'control_rate', 'trajectory', 'trajectory_params', 'force_accel_cutoff',
                       'force_accel_source', 'force_filter_order', 'fk_iterations', 'admittance.initial_mode',
                       'smc.servo_split', 'smc.servo_velocity_gain', 'force_tare_time', 'pulley_kinematics',
-                      'limb_length', 'limb_hip', 'limb_pretension_ramp', 'limb_home_at_start'}
+                      'limb_length', 'limb_hip', 'limb_pretension_ramp', 'limb_home_at_start', 'limb_start',
+                      'limb_start_margin', 'limb_start_dwell', 'limb_start_timeout', 'limb_start_ramp',
+                      'limb_cuff_mass'}
 
 
 def _outside(spec):

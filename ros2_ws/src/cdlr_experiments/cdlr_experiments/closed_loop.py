@@ -40,7 +40,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from cdlr_control.controller import FsmvaController
+from cdlr_control.controller import Command, FsmvaController
 from cdlr_model.config import default_config
 from cdlr_model.metrics import phase_stats
 from cdlr_sim.fidelity import load_hardware
@@ -164,6 +164,8 @@ def run_closed_loop(experiment: str = 'e1', controller_params: Mapping[str, Any]
         cmd, status = ctrl.step(t, reading.theta, reading.omega, reading.tensions,
                                 reading.optical if tracker_enabled else None, s_feed.value, s_feed.age(t))
         ctrl_time += _time.perf_counter() - c0
+        if cmd is None:        # a failed limb start commands nothing more: the driver's watchdog brakes
+            brake, cmd = True, _no_command(t)
         lowest_tension = commands.advance(robot, t, dt, cmd, brake, T_true)
         log.record(k, st, T_true, reading, robot, cmd, status, lowest_tension)
         if progress and k % max(1, n // 20) == 0:
@@ -179,6 +181,12 @@ def run_closed_loop(experiment: str = 'e1', controller_params: Mapping[str, Any]
 
 
 # ---------------------------------------------------------------------------- the steps of a run
+def _no_command(t: float) -> Command:
+    """What the drives hold when the controller commands nothing (braked anyway): zero torque."""
+    z = np.zeros(4)
+    return Command(stamp=t, torque=z, velocity_reference=None, angle_reference=z, servo_velocity_gain=0.0)
+
+
 def _controller(config, experiment: str, controller_params, rate: float, trajectory_params) -> FsmvaController:
     """The controller under test: its parameters, the experiment's trajectory unless they name one, the rate."""
     params = dict(controller_params or {})

@@ -43,6 +43,8 @@ LIMB_LENGTH = 0.82008            # m, thigh 0.42327 + calf 0.39681 (spec experim
 HIP = (0.25, 0.84, 1.2)          # E1's hip
 ADMITTANCES = ('none', 'small', 'medium', 'large', 'variable')
 S_STAR = 0.01                    # the supervisor's threshold (cdlr_safety)
+E1_DURATION = 14.6               # s, one E1 cycle
+GRAPH_START_ALLOWANCE = 1.5      # s the graph's session runs longer than E1: the start (1.2-1.3 s in-process)
 # the paper's hardware (spec experiments.md, Fig. 7-9): RMSE, mean error (mm)
 PAPER = {'none': (3.87, 3.36), 'small': (12.85, 7.81), 'medium': (8.47, 5.26), 'large': (4.29, 2.88),
          'variable': (5.54, 2.65)}
@@ -64,6 +66,7 @@ class _Watch:
 
     def __init__(self):
         self.T_true, self.T_meas, self.S, self.below = math.inf, math.inf, math.inf, None
+        self.last = None          # the latest S_index (what the supervisor publishes)
 
     def see(self, t, robot, T_meas, evaluator) -> float:
         st = robot.plant.state
@@ -71,6 +74,7 @@ class _Watch:
         self.T_true = min(self.T_true, float(np.min(robot.plant.tensions)))
         self.T_meas = min(self.T_meas, float(np.min(T_meas)))
         self.S = min(self.S, S)
+        self.last = S
         if S < S_STAR and self.below is None:
             self.below = float(t)
         return S
@@ -80,64 +84,52 @@ class _Watch:
                 f'{prefix}_S_min': self.S, f'{prefix}_S_below_at': self.below}
 
 
-def _start(robot, cfg, ctrl, evaluator, dt: float, start: bool):
-    """The start on the model cfg (its load-cell calibration applied): (t at its end, decision or None, _Watch)."""
-    from cdlr_control.pretension_start import PretensionStart, TensionRamp
-    from cdlr_model.limb_statics import limb_tensions_at
-    watch = _Watch()
-    if not start:
-        return 0.0, None, watch
-    P0 = np.asarray(ctrl.trajectory.initial_position, dtype=float)
-    cuff = np.array([0.0, 0.0, float(cfg.gravity) * robot.patient.cuff_mass])   # the cables hold the cuff
-    floor = ctrl.params.limb_floor
-    plan = limb_tensions_at(cfg, P0, np.array(HIP), LIMB_LENGTH, cuff, floor).tensions
-    procedure, ramp = PretensionStart(), TensionRamp(plan, cfg.drum_radii)
-    t = 0.0
-    while True:
-        tensions = cfg.measured_tensions(robot.sample(t).tensions)
-        watch.see(t, robot, tensions, evaluator)
-        decision = procedure.update(t, tensions)
-        if not decision.hold or decision.failed:
-            return t, decision, watch
-        robot.step(dt, ramp.torque(t, tensions), None)
-        t += dt
-
-
 def run_limb_e1(admittance: str = 'none', hardware_seed: int = 1, drive_counts: int = 0,
                 duration: float | None = None, start: bool = True, rate: float = 1000.0,
                 controller_params: dict | None = None, robot_config: str | None = None) -> dict:
     """One run (see the module docstring); a dict of its numbers. controller_params: on top of the limb's;
     robot_config: the controller's and the supervisor's robot file (e.g. robot_calibrated_hw1.yaml; None =
-    the nominal one); the true robot is drawn from the nominal file and hardware_seed either way."""
+    the nominal one); the true robot is drawn from the nominal file and hardware_seed either way. start: the
+    controller's own start (limb_start), as the node runs it; False = E1 from hanging."""
     from cdlr_control.controller import FsmvaController
     from cdlr_model.config import default_config, load_config
     from cdlr_safety.index import SafetyEvaluator
     nominal = default_config()
     cfg = nominal if robot_config is None else load_config(robot_config)
     ctrl = FsmvaController(cfg, {'trajectory': 'e1', 'admittance.mode': admittance, 'limb_length': LIMB_LENGTH,
-                                 'limb_hip': HIP, 'control_rate': rate, **(controller_params or {})})
+                                 'limb_hip': HIP, 'control_rate': rate, 'limb_start': bool(start),
+                                 **(controller_params or {})})
     robot, evaluator, dt = _robot(hardware_seed, drive_counts, ctrl, nominal), SafetyEvaluator(cfg), 1.0 / rate
-    t, decision, start_watch = _start(robot, cfg, ctrl, evaluator, dt, start)
+    n = int(round((ctrl.trajectory.duration if duration is None else duration) * rate))
+    start_watch, watch, err, comp, planned = _Watch(), _Watch(), [], [], []
+    t, t1 = 0.0, None if ctrl.start_check is not None else 0.0      # t1: when E1 began (the start was ready)
+    while len(err) < n:
+        reading = robot.sample(t)
+        T_meas = cfg.measured_tensions(reading.tensions)
+        if t1 is None:            # the start: the supervisor judges it by its own checks, not S*
+            start_watch.see(t, robot, T_meas, evaluator)
+        elif watch.see(t - t1, robot, T_meas, evaluator) < S_STAR:
+            break
+        cmd, st = ctrl.step(t, reading.theta, reading.omega, reading.tensions, reading.optical,
+                            None if t1 is None else watch.last, 0.0)
+        if cmd is None:
+            break                 # the start failed: no more commands (the driver brakes)
+        if t1 is None and st.mode != 'pretension':
+            t1 = t
+        robot.step(dt, cmd.torque, cmd.velocity_reference)
+        if t1 is not None:
+            err.append(robot.plant.state.P - st.X_d)
+            comp.append(limb_compression(robot.patient))
+            planned.append(st.limb_compression)
+        t += dt
+    d = ctrl.start_decision
     out = {'admittance': admittance, 'hardware_seed': hardware_seed, 'drive_counts': drive_counts or 2000,
            'controller_params': dict(controller_params or {}), 'robot_config': robot_config or '',
-           'start': 'none' if decision is None else decision.state,
-           'start_reason': '' if decision is None else decision.reason,
-           'start_detail': '' if decision is None else decision.detail, 'start_time': t, **start_watch.out('start')}
-    if decision is not None and decision.failed:
-        return {**out, 'estop': True, 'estop_reason': f'start: {decision.reason}'}
-    n = int(round((ctrl.trajectory.duration if duration is None else duration) * rate))
-    watch, err, comp, planned, t1 = _Watch(), [], [], [], t
-    for _ in range(n):
-        reading = robot.sample(t)
-        S = watch.see(t - t1, robot, cfg.measured_tensions(reading.tensions), evaluator)
-        if S < S_STAR:
-            break
-        cmd, st = ctrl.step(t, reading.theta, reading.omega, reading.tensions, reading.optical, S, 0.0)
-        robot.step(dt, cmd.torque, cmd.velocity_reference)
-        err.append(robot.plant.state.P - st.X_d)
-        comp.append(limb_compression(robot.patient))
-        planned.append(st.limb_compression)
-        t += dt
+           'start': 'none' if d is None else d.state, 'start_reason': '' if d is None else d.reason,
+           'start_detail': '' if d is None else d.detail, 'start_time': t if t1 is None else t1,
+           **start_watch.out('start')}
+    if d is not None and d.failed:
+        return {**out, 'estop': True, 'estop_reason': f'start: {d.reason}'}
     e = np.linalg.norm(np.array(err), axis=1) if err else np.array([math.nan])
     out.update(watch.out('e1'), estop=watch.below is not None,
                estop_reason='' if watch.below is None else f'S_index < S* at {watch.below:.3f} s of E1',
@@ -161,8 +153,10 @@ def _range(name: str, values) -> dict:
 
 
 def run_graph(admittance: str, hardware_seed: int, drive_counts: int = 0, duration: float | None = None,
-              log_dir: str | None = None, controller_params: dict | None = None) -> dict:
-    """E1 on the limb through the node graph (preset realistic, lockstep); the supervisor's summary."""
+              log_dir: str | None = None, controller_params: dict | None = None,
+              robot_config: str | None = None) -> dict:
+    """E1 on the limb through the node graph (preset realistic: the controller's start from hanging, the
+    supervisor armed once pretensioned; lockstep); the supervisor's summary. duration: E1's, after the start."""
     from cdlr_bag.domains import allocate_domain_id, release_domain_id
     from cdlr_bringup.session import resolve_executable
     from cdlr_bringup.testing import ros_env
@@ -170,10 +164,12 @@ def run_graph(admittance: str, hardware_seed: int, drive_counts: int = 0, durati
     name = f'{admittance}_s{hardware_seed}_c{drive_counts or 2000}'
     summary = os.path.join(log_dir, name + '.json')
     cmd = [resolve_executable('cdlr_bringup', 'graph'), 'e1_none.yaml', '--preset', 'realistic', '--quiet',
-           '--summary-json', summary, '--set', f'cdlr_fsmva.limb_length={LIMB_LENGTH}',
-           '--set', f'cdlr_fsmva.admittance.mode={admittance}', '--set', f'cdlr_driver.hardware_seed={hardware_seed}']
-    if duration is not None:
-        cmd += ['--duration', f'{duration:g}']
+           '--summary-json', summary, '--set', f'cdlr_fsmva.admittance.mode={admittance}',
+           '--set', f'cdlr_driver.hardware_seed={hardware_seed}',
+           '--duration', f'{GRAPH_START_ALLOWANCE + (E1_DURATION if duration is None else duration):g}']
+    if robot_config:
+        cmd += ['--set', f'cdlr_fsmva.robot_config={robot_config}',
+                '--set', f'cdlr_safety_supervisor.robot_config={robot_config}']
     for key, value in (controller_params or {}).items():
         cmd += ['--set', f'cdlr_fsmva.{key}={json.dumps(value)}']
     if drive_counts:
@@ -245,7 +241,8 @@ def main(argv=None) -> int:
     for seed in a.seeds:
         for adm in a.admittance:
             if a.graph:
-                rows.append(run_graph(adm, seed, a.drive_counts, a.duration, controller_params=params))
+                rows.append(run_graph(adm, seed, a.drive_counts, a.duration, controller_params=params,
+                                      robot_config=a.robot_config))
             else:
                 rows.append(run_limb_e1(adm, seed, a.drive_counts, a.duration, start=not a.no_start,
                                         controller_params=params, robot_config=a.robot_config))

@@ -1,6 +1,8 @@
-"""The presets through the real graph: the realistic robot with the prosthetic limb publishes the leg."""
+"""The presets through the real graph: the realistic robot with the prosthetic limb publishes the leg,
+and the limb's start from hanging (the controller's pretension, the supervisor armed after it) runs."""
 import numpy as np
 import pytest
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped, PoseArray
 
 import cdlr_common as rc
@@ -19,6 +21,9 @@ def test_session_presets_fill_the_driver_parameters():
     _, params = load_session(session_path('e1_variable.yaml'), preset='realistic')
     drv = params['cdlr_driver']['ros__parameters']
     assert drv['hardware'] == 'realistic' and drv['patient_type'] == 'leg'
+    assert drv['brake_on_index_below'] == 0.0          # the hanging start: the supervisor's e-stop brakes
+    assert params['cdlr_fsmva']['ros__parameters']['limb_length'] == 0.82008
+    assert params['cdlr_safety_supervisor']['ros__parameters']['start_pretension'] == 12.0
     _, params = load_session(session_path('e1_variable.yaml'), preset='ideal')
     assert params['cdlr_driver']['ros__parameters']['hardware'] == 'ideal'
     _, params = load_session(session_path('e2_groupA.yaml'), preset='realistic')
@@ -26,13 +31,29 @@ def test_session_presets_fill_the_driver_parameters():
     assert drv['hardware'] == 'realistic' and drv['patient_type'] == 'none'         # the session's own wins
 
 
+def _values(msg: DiagnosticArray) -> dict:
+    return {kv.key: kv.value for kv in msg.status[0].values}
+
+
 @pytest.mark.timeout(240)
-def test_realistic_preset_runs_the_leg_and_publishes_hip_knee_ankle(domain_id):
-    overrides = {'cdlr_driver': {'duration': 1.5}, 'cdlr_fsmva': {'admittance.mode': 'none'}}
+def test_realistic_preset_starts_the_limb_from_hanging_and_publishes_hip_knee_ankle(domain_id):
+    # the 8000-count drive of docs/safety.md (on the 500-line one E1 on the limb stops within 0.7 s)
+    overrides = {'cdlr_driver': {'duration': 2.0, 'hardware_overrides': '{drive: {encoder_counts_per_rev: 8000}}'},
+                 'cdlr_fsmva': {'admittance.mode': 'none', 'status_rate': 200.0}}
     with GraphRun(domain_id, 'e1_variable.yaml', overrides, preset='realistic',
-                  topics={rc.LEG: PoseArray, rc.TRUE_POSITION: PointStamped, rc.REFERENCE: PointStamped}) as g:
+                  topics={rc.LEG: PoseArray, rc.TRUE_POSITION: PointStamped, rc.REFERENCE: PointStamped,
+                          rc.CONTROLLER_STATE: DiagnosticArray, rc.SAFETY_DIAGNOSTICS: DiagnosticArray}) as g:
         code = g.wait_finished(180)
     assert code == 0, g.logs()
+    ctrl = [_values(m) for m in g.messages[rc.CONTROLLER_STATE]]
+    sup = [_values(m) for m in g.messages[rc.SAFETY_DIAGNOSTICS]]
+    # the controller holds the start pose in torque mode, then E1 starts; the supervisor arms after it
+    assert any(c['limb_start'] == 'pretensioning' and c['t_ref'] == '0.000000' for c in ctrl), g.logs()
+    assert ctrl[-1]['limb_start'] == 'ready', g.logs()
+    assert any(s['start'] == 'pretensioning' for s in sup) and sup[-1]['start'] == 'armed', g.logs()
+    assert 1.0 < float(sup[-1]['armed_at']) < 1.8
+    assert all(s['estop'] == 'false' for s in sup), [s['stop_condition'] for s in sup if s['estop'] == 'true']
+    assert max(float(c['t_ref']) for c in ctrl) > 0.2          # E1 ran after the start
     legs = g.messages[rc.LEG]
     assert len(legs) >= 50                                          # 50 Hz over 1.5 s
     m = legs[-1]

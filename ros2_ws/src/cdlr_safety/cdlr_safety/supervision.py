@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from cdlr_model.config import RobotConfig
+from cdlr_model.pretension_check import FAILED, READY, PretensionStart, PretensionStartParams
 
 # the stop condition and detail of each silent stream (watchdog.StreamWatchdog's names)
 SILENCE_CONDITIONS = {'encoders': ('stale_encoders', 'sensor stream silent'),
@@ -61,13 +62,35 @@ class SupervisorLimits:
     reset_min_safe_time: float = 1.0      # s the state must stay safe before a reset
     workspace_margin: float = 0.0         # m; shrinks the workspace box
     reset_hysteresis: float = 1.5         # a reset needs S_index >= this x S* (not just >= S*)
+    # a start from hanging (a limb: the cables carry only the cuff until pretensioned): 0 = judge every
+    # sample by every rule; > 0 = the index and slack rules apply once every measured tension has stayed
+    # >= start_pretension (N, 50 ms low-pass) for start_dwell s, the start's own checks before that
+    start_pretension: float = 0.0
+    start_dwell: float = 0.5              # s
+    start_timeout: float = 6.0            # s from the first sample (the controller's own start gives up at 5 s)
 
     def validate(self) -> None:
-        for name in ('slack_threshold', 'tracker_disagreement', 'tracker_timeout',
-                     'reset_min_safe_time', 'workspace_margin', 'reset_hysteresis', 'tracker_freeze_count'):
+        for name in ('slack_threshold', 'tracker_disagreement', 'tracker_timeout', 'reset_min_safe_time',
+                     'workspace_margin', 'reset_hysteresis', 'tracker_freeze_count', 'start_pretension',
+                     'start_dwell', 'start_timeout'):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise ValueError(f"parameter '{name}' = {v!r}: must be a finite number >= 0")
+        if self.start_pretension > 0:
+            if not self.start_pretension > self.slack_threshold:
+                raise ValueError(f"parameter 'start_pretension' = {self.start_pretension:g}: must be above "
+                                 f"slack_threshold ({self.slack_threshold:g} N), or 0 (no start)")
+            if not self.start_timeout > self.start_dwell:
+                raise ValueError(f"parameter 'start_timeout' = {self.start_timeout:g}: must be longer than "
+                                 f"start_dwell ({self.start_dwell:g} s)")
+
+    def start_check(self, tension_max: float) -> PretensionStart | None:
+        """The arming check of a start from hanging (cdlr_model.pretension_check), None without one."""
+        if self.start_pretension <= 0:
+            return None
+        return PretensionStart(PretensionStartParams(
+            floor=self.start_pretension, margin=0.0, dwell=self.start_dwell, timeout=self.start_timeout,
+            t_max=max(float(tension_max), self.start_pretension * (1 + 1e-9)), slack=self.slack_threshold))
 
 
 @dataclass
@@ -119,6 +142,16 @@ class SafetySupervisor:
         self.tracker_gap = math.nan         # m, last |P_tracker - P_encoders| (margin to the bound)
         self.tracker_gap_max = 0.0          # m, largest since start
         self.run_ended = False              # the driver announced the end of its run (topics.DRIVER_RUN_ENDED)
+        # a start from hanging: the arming check until every cable is pretensioned (limits.start_pretension)
+        self.arming = self.limits.start_check(config.tension_max)
+        self.armed_at: float | None = None if self.arming is not None else 0.0
+
+    @property
+    def arming_state(self) -> str:
+        """'armed' (every rule applies), 'pretensioning' (the start's checks) or 'failed'."""
+        if self.arming is None:
+            return 'armed'
+        return self.arming.decision.state
 
     def tracker_sample(self, t_meas: float, P) -> None:
         """Feed one optical-tracker sample (for freeze and non-finite detection)."""
@@ -217,11 +250,24 @@ class SafetySupervisor:
         for stream in sorted(self.stale_streams):
             condition, detail = silence_condition(stream)
             violations.append((condition, math.nan, detail))
+        if self.arming is not None:
+            violations = self._start_rules(t, T, violations)
         verdict = Verdict(index=index if math.isfinite(index) else 0.0, evaluation=ev, violations=violations)
         self._latch(t, verdict)
         self.last_verdict = verdict
         self.last_time = t
         return verdict
+
+    def _start_rules(self, t: float, T: np.ndarray, violations: list) -> list:
+        """Before the robot is pretensioned: the index and slack rules give way to the start's checks."""
+        d = self.arming.update(t, T)
+        if d.state == READY:
+            self.arming, self.armed_at = None, t          # armed: this sample is judged by every rule
+            return violations
+        kept = [v for v in violations if v[0] not in ('index_below_threshold', 'slack_cable')]
+        if d.state == FAILED:
+            kept.insert(0, (f'start_{d.reason}', d.lowest, d.detail))
+        return kept
 
     def report_stale(self, stream: str, age: float, t: float | None = None) -> None:
         """A sensor stream, or the controller's answers to it, went silent (checked by the node's

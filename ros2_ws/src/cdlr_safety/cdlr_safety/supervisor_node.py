@@ -60,6 +60,13 @@ PARAMS = [
     rc.Param('reset_min_safe_time', 1.0, 'the state must be safe this long before a reset is accepted (s)',
              lo=0.0, hi=600.0),
     rc.Param('reset_hysteresis', 1.5, 'a reset needs S_index >= this x S*', lo=1.0, hi=100.0),
+    rc.Param('start_pretension', 0.0, 'a start from hanging (a limb on a hip): the index and slack rules apply once '
+             'every measured tension has stayed at or above this (N, 50 ms low-pass) for start_dwell; before, the '
+             "start's checks (not pretensioned within start_timeout, a cable slack after it was up, a non-finite or "
+             'over-tension reading) and every other rule; 0 = every rule from the first sample', lo=0.0, hi=1000.0),
+    rc.Param('start_dwell', 0.5, 'with start_pretension: every cable pretensioned this long (s)', lo=0.0, hi=60.0),
+    rc.Param('start_timeout', 6.0, 'with start_pretension: stop (start_timeout) if not pretensioned within this '
+             'time of the first sample (s)', lo=0.0, hi=600.0),
     rc.Param('estop_republish_period', 1.0, 'republish the e-stop state this often (s)', lo=0.01, hi=60.0),
     rc.Param('diagnostics_rate', 20.0, 'diagnostics rate (Hz)', lo=0.1, hi=1000.0),
 ]
@@ -78,7 +85,13 @@ class SupervisorNode(Node):
                                   tracker_timeout=p['tracker_timeout'],
                                   tracker_freeze_count=p['tracker_freeze_count'],
                                   reset_min_safe_time=p['reset_min_safe_time'],
-                                  reset_hysteresis=p['reset_hysteresis'])
+                                  reset_hysteresis=p['reset_hysteresis'],
+                                  start_pretension=p['start_pretension'], start_dwell=p['start_dwell'],
+                                  start_timeout=p['start_timeout'])
+        try:
+            limits.validate()
+        except ValueError as exc:         # a combination: start_pretension vs slack_threshold, timeout vs dwell
+            raise rc.ParameterError(str(exc), str(exc).split("'")[1] if "'" in str(exc) else None) from None
         t0 = time.perf_counter()
         self.evaluator = SafetyEvaluator(self.config, slack_threshold=p['slack_threshold'])
         self.get_logger().info(f'workspace constants ready in {time.perf_counter() - t0:.2f} s')
@@ -236,7 +249,9 @@ class SupervisorNode(Node):
               'violations': ';'.join(f'{c}={v:.6g}' for c, v, _ in verdict.violations),
               'position': ','.join(f'{x:.5f}' for x in P), 'speed': f'{speed:.5f}',
               'samples': str(self.samples), 'tracker_identical': str(self.rules.tracker_identical),
-              'tracker_gap': f'{self.rules.tracker_gap:.6g}', 'tracker_gap_max': f'{self.rules.tracker_gap_max:.6g}'}
+              'tracker_gap': f'{self.rules.tracker_gap:.6g}', 'tracker_gap_max': f'{self.rules.tracker_gap_max:.6g}',
+              'start': self.rules.arming_state,
+              'armed_at': '' if self.rules.armed_at is None else f'{self.rules.armed_at:.6f}'}
         ev = verdict.evaluation
         if ev is not None:
             for name in FACTORS:

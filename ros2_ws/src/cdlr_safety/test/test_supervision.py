@@ -120,3 +120,59 @@ def test_reset_needs_margin_above_threshold(sup):
     sup.evaluate(3.1, SAFE_P, 0.0, SAFE_T)
     sup.evaluate(3.7, SAFE_P, 0.0, SAFE_T)
     assert sup.request_reset()[0]
+
+
+# ---- a start from hanging (start_pretension): the index and slack rules arm once pretensioned
+
+def _starting(**kw):
+    return SafetySupervisor(default_config(), ScriptedEvaluator(),
+                            SupervisorLimits(tracker_timeout=0.0, start_pretension=12.0, **kw))
+
+
+def test_the_index_rule_waits_until_every_cable_is_pretensioned():
+    sup = _starting()
+    sup.evaluator.index = 0.004                      # hanging: about 5 N per cable, the index below S*
+    hanging = np.array([5.0, 5.5, 0.6, 5.2])         # one cell reads below the slack level (offset, noise)
+    for k in range(200):
+        v = sup.evaluate(k * 1e-3, SAFE_P, 0.0, hanging)
+        assert v.safe, v.violations
+    assert sup.arming_state == 'pretensioning' and sup.armed_at is None
+    sup.evaluator.index = 0.05
+    t = 0.2
+    while sup.arming_state != 'armed':               # every cable up for the dwell (0.5 s, 50 ms low-pass)
+        t += 1e-3
+        assert sup.evaluate(t, SAFE_P, 0.0, SAFE_T).safe
+        assert t < 1.0
+    assert sup.armed_at == pytest.approx(t) and 0.5 <= t - 0.2 <= 0.6
+    sup.evaluator.index = 0.005                      # armed: S* applies
+    sup.evaluate(t + 1e-3, SAFE_P, 0.0, SAFE_T)
+    assert sup.latched and sup.stop.condition == 'index_below_threshold'
+
+
+def test_the_other_rules_apply_during_the_start():
+    sup = _starting()
+    sup.evaluator.index = 0.0
+    sup.evaluate(0.0, [0.25, 0.84, 0.78], 0.0, SAFE_T)
+    assert sup.latched and sup.stop.condition == 'outside_workspace'
+
+
+@pytest.mark.parametrize('series,condition', [
+    ([[5.0] * 4] * 7001, 'start_timeout'),                               # never pretensioned
+    ([[60.0] * 4] * 100 + [[60.0, 60.0, 0.5, 60.0]], 'start_slack'),    # up, then a cable lost its load
+])
+def test_a_start_that_fails_stops_naming_why(series, condition):
+    sup = _starting()
+    for k, T in enumerate(series):
+        sup.evaluate(k * 1e-3, SAFE_P, 0.0, np.array(T))
+        if sup.latched:
+            break
+    assert sup.latched and sup.stop.condition == condition, sup.stop
+    assert 'cable' in sup.stop.detail
+
+
+def test_start_limits_are_checked():
+    for kw, name in [({'start_pretension': 0.5}, 'start_pretension'), ({'start_timeout': 0.2}, 'start_timeout'),
+                     ({'start_pretension': -1.0}, 'start_pretension')]:
+        limits = SupervisorLimits(**{'start_pretension': 12.0, **kw})
+        with pytest.raises(ValueError, match=name):
+            SafetySupervisor(default_config(), ScriptedEvaluator(), limits)

@@ -8,7 +8,11 @@ realistic hardware the supervisor's tracker consistency limit):
     paper      the published set-up (the 10 kg point mass, constant 10 N) on the realistic hardware:
                the hardware's own contribution to the errors, the patient kept as published
     realistic  the realistic hardware with the paper's physical set-up: the 10 kg prosthetic
-               limb, knee locked, hanging from its hip, in the ankle cuff
+               limb, knee locked, hanging from its hip, in the ankle cuff; the controller told
+               the limb (its length and hip, as a therapist measures them: limb_statics'
+               distribution, its start from hanging), the supervisor's index rule armed once the
+               cables are pretensioned (start_pretension), the driver's copy of that rule off
+               (it would brake the hanging start; the supervisor's e-stop brakes instead)
 
 A session selects one with `graph: preset: NAME` (the launcher's --preset overrides it);
 the parameters a session file sets itself are kept (so a session can put another patient
@@ -22,14 +26,22 @@ from __future__ import annotations
 # raise it to 25 mm (the fault benchmark on the realistic preset measures what that costs in detecting
 # a frozen encoder).
 _REALISTIC_SUPERVISOR = {'tracker_disagreement': 0.025}
+# The prosthetic limb of seed 002 / spec experiments.md: thigh 0.42327 + calf 0.39681 m, knee locked, on
+# E1's hip (cdlr_sim.leg's default hip); the controller's limb parameters (cdlr_control.controller).
+_LIMB_CONTROLLER = {'limb_length': 0.82008, 'limb_hip': [0.25, 0.84, 1.2]}
+# Hanging, the cables carry the 1 kg cuff (~5.3 N each): S_index is below S* before anything moves
+# (docs/safety.md). The supervisor arms its index and slack rules once every measured tension has
+# stayed >= 12 N (the controller's limb_floor 15 N - its 3 N start margin) for 0.5 s.
+_LIMB_SUPERVISOR = {'start_pretension': 12.0}
 PRESETS: dict[str, dict] = {
     'ideal': {'cdlr_driver': {'hardware': 'ideal', 'patient_type': 'constant', 'patient_force': [0.0, 0.0, -10.0]}},
     'paper': {'cdlr_driver': {'hardware': 'realistic', 'patient_type': 'constant',
                               'patient_force': [0.0, 0.0, -10.0]},
               'cdlr_safety_supervisor': dict(_REALISTIC_SUPERVISOR)},
     'realistic': {'cdlr_driver': {'hardware': 'realistic', 'patient_type': 'leg',
-                                  'patient_leg': '{variant: prosthetic}'},
-                  'cdlr_safety_supervisor': dict(_REALISTIC_SUPERVISOR)},
+                                  'patient_leg': '{variant: prosthetic}', 'brake_on_index_below': 0.0},
+                  'cdlr_fsmva': dict(_LIMB_CONTROLLER),
+                  'cdlr_safety_supervisor': {**_REALISTIC_SUPERVISOR, **_LIMB_SUPERVISOR}},
 }
 PRESET_NAMES = tuple(PRESETS)
 
