@@ -3,14 +3,16 @@ import os
 
 import numpy as np
 import pytest
+import yaml
 from cdlr_calibration import cli
 from cdlr_calibration.bagdata import read_bag, write_bag
 from cdlr_calibration.model import MeasurementModel, PoseSet
 from cdlr_calibration.synthetic import NOISE, grid_poses, perturbed, recording_from_poses, synthetic_poses
 
 from cdlr_bag.writer import BagWriter
+from cdlr_bringup import session
 from cdlr_common import topics
-from cdlr_model.config import default_config, load_config
+from cdlr_model.config import DEFAULT_CONFIG_PATH, default_config, load_config
 
 
 @pytest.fixture(scope='module')
@@ -29,7 +31,9 @@ def _run(tmp_path, bag, capsys):
 def test_a_bag_round_trips_and_calibrates(tmp_path, poses, capsys):
     rec = recording_from_poses(poses)
     bag = tmp_path / 'bag'
-    write_bag(str(bag), rec)
+    graph = {**session.GRAPH_DEFAULTS, 'nodes': ['supervisor', 'controller', 'driver']}
+    recorded_on = session.robot_identity(graph, {'/**': {'ros__parameters': {'robot_config': ''}}})
+    write_bag(str(bag), rec, custom_data=recorded_on)      # as the session launcher records it
     back = read_bag(str(bag))
     assert np.allclose(back.theta, rec.theta) and np.allclose(back.tracker_time, rec.tracker_time)
     rc, out, cap = _run(tmp_path, bag, capsys)
@@ -37,6 +41,10 @@ def test_a_bag_round_trips_and_calibrates(tmp_path, poses, capsys):
     assert load_config(str(out)).n_cables == 4
     assert os.path.exists(tmp_path / 'robot_calibrated.report.yaml')
     assert 'validation' in cap.out and 'condition number' in cap.out
+    assert 'warning' not in cap.err and 'note' not in cap.err
+    report = yaml.safe_load(open(tmp_path / 'robot_calibrated.report.yaml', encoding='utf-8'))
+    assert report['robot'] == {'file': DEFAULT_CONFIG_PATH, 'fingerprint': default_config().fingerprint(),
+                               'checked': 'the bag was recorded with it'}
 
 
 def test_an_empty_bag_is_refused(tmp_path, capsys):

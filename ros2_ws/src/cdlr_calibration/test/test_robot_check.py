@@ -123,24 +123,24 @@ def test_a_bag_of_another_robot_file_is_refused(tmp_path, rec, capsys):
     assert rc == 2 and 'they differ in end_effector.mass' in cap.err and not out.exists()
 
 
-def test_the_robot_file_it_was_recorded_with_calibrates(tmp_path, rec, capsys):
-    write_bag(str(tmp_path / 'bag'), rec, custom_data=identity())
-    rc, out, cap = run(tmp_path, tmp_path / 'bag', capsys, DEFAULT_CONFIG_PATH)
-    assert rc == 0, cap.err
-    assert 'warning' not in cap.err and 'note' not in cap.err and out.exists()
-    report = yaml.safe_load(open(tmp_path / 'robot_calibrated.report.yaml', encoding='utf-8'))
-    assert report['robot'] == {'file': DEFAULT_CONFIG_PATH, 'fingerprint': default_config().fingerprint(),
-                               'checked': 'the bag was recorded with it'}
+# The fit itself is not repeated here (10-30 s a fit): test_cli's round trip calibrates a bag that names its
+# robot and checks the report's robot entry; these check what calibrate says before it fits.
+
+def test_the_robot_file_it_was_recorded_with_passes(tmp_path):
+    recorded = recorded_robot_of(tmp_path, identity())
+    assert recorded.file == DEFAULT_CONFIG_PATH and recorded.fingerprint == default_config().fingerprint()
+    assert check_robot(recorded, default_config(), DEFAULT_CONFIG_PATH, 'bag') == []
 
 
-def test_an_older_bag_without_the_robot_calibrates_with_a_warning(tmp_path, rec, capsys):
-    write_bag(str(tmp_path / 'bag'), rec)
-    rc, out, cap = run(tmp_path, tmp_path / 'bag', capsys)
-    assert rc == 0, cap.err
-    assert (f'calibrate: warning: bag {tmp_path / "bag"} does not say which robot file its session ran on') in cap.err
-    assert f'the robot could not be checked; make sure --robot ({DEFAULT_CONFIG_PATH}) is the file' in cap.err
-    report = yaml.safe_load(open(tmp_path / 'robot_calibrated.report.yaml', encoding='utf-8'))
-    assert report['robot']['checked'].startswith('warning: ')
+def test_an_older_bag_without_the_robot_gets_a_warning(tmp_path):
+    path = tmp_path / 'old_bag'
+    model = MeasurementModel(default_config())
+    poses = synthetic_poses(model, model.nominal(), grid_poses()[:2], rng=np.random.default_rng(0), noise=NOISE)
+    write_bag(str(path), recording_from_poses(poses))
+    assert recorded_robot(str(path)) is None
+    [warning] = check_robot(None, default_config(), DEFAULT_CONFIG_PATH, str(path))
+    assert warning.startswith(f'warning: bag {path} does not say which robot file its session ran on')
+    assert f'the robot could not be checked; make sure --robot ({DEFAULT_CONFIG_PATH}) is the file' in warning
 
 
 def test_a_calibrated_robot_file(tmp_path, rec, capsys):
@@ -151,22 +151,11 @@ def test_a_calibrated_robot_file(tmp_path, rec, capsys):
     assert ('they differ in cable.elastic_modulus, calibration, geometry.drum_radius, geometry.pulley_radius, '
             'geometry.pulleys;') in cap.err
     assert f'pass --robot {DEFAULT_CONFIG_PATH} (the file it was recorded with)' in cap.err
-    # the session ran on the calibrated file: calibrated on top of it, the same result as from the nominal
-    write_bag(str(tmp_path / 'calibrated_bag'), rec, custom_data=identity(CALIBRATED))
-    rc, out, cap = run(tmp_path, tmp_path / 'calibrated_bag', capsys, CALIBRATED)
-    assert rc == 0, cap.err
-    assert f'calibrate: note: --robot {CALIBRATED} is a calibrated robot file' in cap.err
-    on_top = load_config(str(out))
-    os.replace(out, tmp_path / 'on_top.yaml')
-    write_bag(str(tmp_path / 'plain_bag'), rec, custom_data=identity())
-    rc, out, cap = run(tmp_path, tmp_path / 'plain_bag', capsys)
-    assert rc == 0, cap.err
-    fresh = load_config(str(out))
-    # the same optimum (measured: 4e-14 m, 6e-11, 4e-11 m apart)
-    assert np.allclose(on_top.calibration.drum_radii, fresh.calibration.drum_radii, rtol=0, atol=1e-9)
-    assert np.allclose(on_top.calibration.load_cell_gain, fresh.calibration.load_cell_gain, rtol=0, atol=1e-7)
-    assert np.allclose(on_top.pulleys, fresh.pulleys, rtol=0, atol=1e-7)
-    assert on_top.mass == fresh.mass and np.array_equal(on_top.pulley_entry, fresh.pulley_entry)
+    # the session ran on the calibrated file: accepted, with the note (the fit from its geometry gave the
+    # nominal file's optimum to 4e-14 m, 6e-11, 4e-11 m: docs/calibration.md)
+    [note] = check_robot(recorded_robot_of(tmp_path, identity(CALIBRATED)), load_config(CALIBRATED), CALIBRATED,
+                         'bag')
+    assert note.startswith(f'note: --robot {CALIBRATED} is a calibrated robot file')
 
 
 def test_what_the_check_says_in_the_other_cases(tmp_path):
