@@ -6,6 +6,7 @@
     design hwrr-study --out DIR                                      every reading (docs/design.md)
     design twist                                                     the waist twist device's PAM lengths
     design cdlr --task e1|e2|waypoints|region ... --out DIR          optimise the CDLR frame's pulleys
+    design cdlr --task e1 --limb --objective limb_floor [--hip ..]   the same with the cuff on a limb at the hip
     design compare-graph --optimized robot.yaml --session S.yaml     default vs optimised frame, real graph
 
 Reading options of `hwrr` (defaults = the literal reading, see cdlr_design.hwrr):
@@ -193,7 +194,11 @@ def _task(args, parser):
     from . import frame
     try:
         if args.task == 'e1':
-            return frame.e1_task(args.samples or 147, hip=tuple(args.hip), l_thigh=args.thigh, l_calf=args.calf,
+            thigh, calf = args.thigh, args.calf
+            if args.limb_length is not None:
+                from .frame_limb import split_limb_length
+                thigh, calf = split_limb_length(args.limb_length, thigh, calf)
+            return frame.e1_task(args.samples or 147, hip=tuple(args.hip), l_thigh=thigh, l_calf=calf,
                                  theta_max_deg=args.hip_angle)
         if args.task == 'e2':
             return frame.e2_task(args.samples or 200, centre=tuple(args.centre), R1=args.radii[0], R2=args.radii[1])
@@ -218,6 +223,14 @@ def _cdlr(args, parser) -> int:
         return 2
     if args.group:
         base = base.with_changes(elastic_group=args.group)
+    use_limb = args.limb or args.limb_length is not None
+    if args.objective == 'limb_floor' and not use_limb:
+        parser.error('--objective limb_floor needs the limb: add --limb (or --limb-length L)')
+    if use_limb and args.task != 'e1':
+        parser.error(f'--limb with --task {args.task}: the limb\'s load is E1\'s swing about --hip (use --task e1)')
+    if use_limb and base.elastic is not None:
+        parser.error(f'--limb with elastic group {base.elastic_group_name!r}: the limb statics has no elastic '
+                     "elements (use --group none)")
     task = _task(args, parser)
     try:
         space = frame.FrameSpace(base, z_range=tuple(args.z_range), move_xy=args.move_xy, dx=args.dx, dy=args.dy)
@@ -225,10 +238,19 @@ def _cdlr(args, parser) -> int:
         parser.error(str(exc))
     methods = ['pso', 'de'] if args.optimizer == 'both' else [args.optimizer]
     t0 = time.perf_counter()
-    st = frame_study.optimise_frame(space, task, args.objective, optimizers=methods, seed=args.seed,
-                                    penalty=args.penalty, elastic_sign=args.elastic_sign, constants=args.constants,
-                                    pso_kwargs=dict(n_particles=args.particles, iters=args.iters),
-                                    de_kwargs=dict(maxiter=args.de_maxiter))
+    opt_kw = dict(optimizers=methods, seed=args.seed, penalty=args.penalty, elastic_sign=args.elastic_sign,
+                  constants=args.constants, pso_kwargs=dict(n_particles=args.particles, iters=args.iters),
+                  de_kwargs=dict(maxiter=args.de_maxiter))
+    limb = None
+    if use_limb:
+        from . import frame_limb
+        try:
+            limb = frame_limb.limb_load(task, base, args.limb_floor)
+            st = frame_limb.optimise_frame(space, task, limb, args.objective, **opt_kw)
+        except ValueError as exc:
+            parser.error(str(exc))
+    else:
+        st = frame_study.optimise_frame(space, task, args.objective, **opt_kw)
     main = st['results'][methods[0]]
     best_cfg = space.config(main.best)
     ba = frame_study.before_after(space, task, main.best, args.elastic_sign)
@@ -244,6 +266,11 @@ def _cdlr(args, parser) -> int:
            'constants': args.constants, 'elastic_sign': st['evaluator'].elastic_sign,
            'elastic_group': base.elastic_group_name, 'before_after': ba, 'timing': tm,
            'results': {k: v.as_dict() for k, v in st['results'].items()}}
+    if limb is not None:
+        out['limb'] = {'hip': limb.hip.tolist(), 'length': limb.length, 'floor': limb.floor,
+                       'thigh': limb.params['thigh'], 'calf': limb.params['calf'],
+                       'leg': {k: limb.params[k] for k in ('mass', 'com', 'inertia', 'damping', 'cuff_mass')},
+                       'before_after': frame_limb.before_after(space, task, limb, main.best, args.elastic_sign)}
     if len(methods) == 2:
         p, d = st['results']['pso'], st['results']['de']
         out['agreement'] = {'objective_rel_diff': abs(p.objective - d.objective) / max(abs(d.objective), 1e-300),
@@ -256,6 +283,8 @@ def _cdlr(args, parser) -> int:
         out['robot_yaml'] = os.path.abspath(yaml_path)
         with open(os.path.join(args.out, 'table.md'), 'w', encoding='utf-8') as f:
             f.write(frame_study.table_markdown(ba))
+            if limb is not None:
+                f.write('\n' + frame_limb.table_markdown(out['limb']['before_after'], limb.floor))
         if not args.no_plots:
             _cdlr_plots(args, space, task, st, main, base, best_cfg, out)
         out['total_wall_s'] = time.perf_counter() - t0
@@ -272,6 +301,11 @@ def _cdlr(args, parser) -> int:
                   f'{r.evaluations} evaluations in {r.wall_s:.1f} s ({r.evaluations_per_s:.0f}/s)')
         print('pulleys (m):', np.round(best_cfg.pulleys, 4).tolist())
         print(frame_study.table_markdown(ba))
+        if limb is not None:
+            print(f'limb: hip {limb.hip.tolist()} m, length {limb.length:.5f} m (thigh {limb.params["thigh"]:.5f} + '
+                  f'calf {limb.params["calf"]:.5f}), leg {limb.params["mass"]:g} kg, cuff '
+                  f'{limb.params["cuff_mass"]:g} kg, floor {limb.floor:g} N')
+            print(frame_limb.table_markdown(out['limb']['before_after'], limb.floor))
         if args.out:
             print(f'wrote {out["robot_yaml"]} and the table / plots in {args.out}')
     return 0
@@ -387,6 +421,15 @@ def _add_cdlr_parser(sub) -> None:
     c.add_argument('--thigh', type=float, default=0.42327, help='E1: thigh length (m)')
     c.add_argument('--calf', type=float, default=0.39681, help='E1: calf length to the ankle cuff (m)')
     c.add_argument('--hip-angle', type=float, default=30.0, help='E1: maximum hip flexion (deg)')
+    c.add_argument('--limb', action='store_true',
+                   help='E1: the cuff on the prosthetic limb hinged at --hip (thigh + calf, knee locked, the leg of '
+                        'cdlr_sim.leg): the cables supply only the force across the limb (objective limb_floor)')
+    c.add_argument('--limb-length', type=float, default=None, metavar='L',
+                   help='E1: the limb length hip to cuff (m) instead of --thigh + --calf (their ratio kept); '
+                        'implies --limb')
+    c.add_argument('--limb-floor', type=float, default=frame.LIMB_FLOOR,
+                   help=f"with --limb: the floor every cable should keep (N, default {frame.LIMB_FLOOR:g}, the "
+                        "controller's limb_floor)")
     c.add_argument('--centre', type=float, nargs=3, default=(0.25, 0.84, 0.5), metavar=('X', 'Y', 'Z'),
                    help='E2: centre of the circles (m)')
     c.add_argument('--radii', type=float, nargs=2, default=(0.05, 0.1), metavar=('R1', 'R2'), help='E2 radii (m)')

@@ -35,6 +35,18 @@ Objectives (minimised; `objective_names`): 's_min' = -min S_struc along the
 task, 's_mean' = -mean S_struc, 'feasible' = -(share of the task with every
 tension in [T_min, T_max]), 'cond' = mean condition number of J; each plus
 penalty x (1 - feasible share) (constraint as a penalty; 0 for 'feasible').
+
+The cuff on a limb (LimbLoad, issue 18 part 5): the objectives above treat P as
+a free 3-DOF point under a constant force. With a limb hinged at a hip, P has 2
+DOF, the cables supply only the wrench perpendicular to the limb and the four
+tensions have a 2-D null space (cdlr_model.limb_statics). 'limb_floor' =
+-(min over the task of the highest floor t* every cable can be kept at, with
+tensions <= T_max, for the limb's wrench at each point) + penalty x (share of
+the task where t* is below the limb's floor, the controller's limb_floor 15 N
+by default, or no tensions hold the pose). t* is computed here independently
+(an SVD of the 2 x 4 perpendicular statics, the LP max t s.t. t <= T <= T_max
+by Cramer's rule on its 28 candidate vertices), vectorised over designs x
+poses; the tests check it against limb_statics pose by pose.
 """
 from __future__ import annotations
 
@@ -46,8 +58,10 @@ import numpy as np
 from cdlr_model.config import RobotConfig
 from cdlr_model.statics import resolve_elastic_sign
 
-OBJECTIVES = ('s_min', 's_mean', 'feasible', 'cond')
-DEFAULT_PENALTY = {'s_min': 1.0, 's_mean': 1.0, 'feasible': 0.0, 'cond': 10.0}
+OBJECTIVES = ('s_min', 's_mean', 'feasible', 'cond', 'limb_floor')
+# limb_floor: N per unit share of the task below the floor (1 N per 1 %) [chosen]
+DEFAULT_PENALTY = {'s_min': 1.0, 's_mean': 1.0, 'feasible': 0.0, 'cond': 10.0, 'limb_floor': 100.0}
+LIMB_FLOOR = 15.0              # N, the controller's default limb_floor (docs/safety.md)
 TAN_CAP = 1e3                  # as cdlr_safety.index.TAN_THETA_CAP
 SLACK_THRESHOLD = 1.0          # N, as cdlr_safety.index.DEFAULT_SLACK_THRESHOLD
 TENSION_TOLERANCE = 1e-6       # N, as SafetyEvaluator's default
@@ -131,6 +145,18 @@ class Task:
     speeds: np.ndarray          # (m,) |dP/dt| along the path (0 for a region)
     times: np.ndarray | None = None
     params: dict = field(default_factory=dict)
+    velocities: np.ndarray | None = None      # (m, 3) dP/dt along a path (None for a region)
+    accelerations: np.ndarray | None = None   # (m, 3) d2P/dt2 along a path
+
+
+@dataclass(frozen=True)
+class LimbLoad:
+    """The cuff at the end of a limb hinged at a hip: what the cables must supply at each task point."""
+    hip: np.ndarray             # (3,) m
+    length: float               # m, hip to cuff
+    wrench: np.ndarray          # (m, 3) N: w = -(every non-cable force on P) at each task point
+    floor: float = LIMB_FLOOR   # N, the tension every cable should keep (the controller's limb_floor)
+    params: dict = field(default_factory=dict)
 
 
 def e1_task(samples: int = 147, hip=(0.25, 0.84, 1.2), l_thigh=0.42327, l_calf=0.39681,
@@ -172,8 +198,8 @@ def _path_task(name, traj, samples, params) -> Task:
     if int(samples) < 2:
         raise ValueError(f'samples = {samples}: need at least 2')
     t = np.linspace(0.0, traj.duration, int(samples), endpoint=False)
-    pos, vel, _ = traj.sample(t)
-    return Task(name, pos, np.linalg.norm(vel, axis=-1), t, dict(params, duration=traj.duration))
+    pos, vel, acc = traj.sample(t)
+    return Task(name, pos, np.linalg.norm(vel, axis=-1), t, dict(params, duration=traj.duration), vel, acc)
 
 
 # ------------------------------------------------------------------ evaluator
@@ -218,14 +244,77 @@ def _svd_statics(u, w, t_min, t_max):
     return np.where(ok[..., None], T, np.nan), feasible & np.isfinite(lam), cond, ok
 
 
+# candidate vertices of the max-min LP in (z1, z2, t): three active bounds of different cables,
+# at least one of them a floor (without one t is free): (cable, is_upper) triples
+_LIMB_TRIPLES = [tuple(zip(c, kind)) for c in ((0, 1, 2), (0, 1, 3), (0, 2, 3), (1, 2, 3))
+                 for kind in ((0, 0, 0), (0, 0, 1), (0, 1, 0), (1, 0, 0), (0, 1, 1), (1, 0, 1), (1, 1, 0))]
+_LIMB_TOL = 1e-7               # N, bound checks of the candidates (as limb_statics)
+
+
+def _limb_highest_floor(u, e, w, t_max):
+    """max t s.t. t <= T_i <= t_max and (I - e e^T)(A T - w) = 0, A = [u_1 .. u_4] (...).
+
+    NaN where the perpendicular statics has rank < 2 or the input is not finite; -inf where no
+    tensions <= t_max hold the pose.
+    """
+    # orthonormal basis p1, p2 of the plane perpendicular to e
+    helper = np.where((np.abs(e[..., 0]) < 0.9)[..., None], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0])
+    p1 = helper - np.sum(helper * e, -1)[..., None] * e
+    with np.errstate(divide='ignore', invalid='ignore'):
+        p1 = p1 / np.sqrt(np.sum(p1 * p1, -1))[..., None]
+    p2 = np.cross(e, p1)
+    pb = np.stack([p1, p2], -2)                                   # (..., 2, 3)
+    M = np.einsum('...kj,...ij->...ki', pb, u)                    # (..., 2, 4): p_k . u_i
+    b = np.einsum('...kj,...j->...k', pb, w)
+    good = np.all(np.isfinite(M), (-2, -1)) & np.all(np.isfinite(b), -1)
+    M = np.where(good[..., None, None], M, 0.0)
+    b = np.where(good[..., None], b, 0.0)
+    U, s, Vt = np.linalg.svd(M, full_matrices=True)               # Vt (..., 4, 4)
+    ok = good & (s[..., 1] > _RANK_EPS * np.maximum(s[..., 0], 1e-300))
+    with np.errstate(divide='ignore', invalid='ignore'):
+        y = np.einsum('...ji,...j->...i', U, b) / s
+    T0 = np.einsum('...ji,...j->...i', Vt[..., :2, :], y)         # M^+ b
+    N = np.swapaxes(Vt[..., 2:, :], -1, -2)                       # (..., 4, 2) orthonormal null space
+    T0 = np.where(ok[..., None], T0, 0.0)
+    # rows r . (z1, z2, t) = h: a floor of cable i: N_i z - t = -T0_i; a bound: N_i z = t_max - T0_i
+    cab = np.array([[c for c, _ in tr] for tr in _LIMB_TRIPLES])          # (28, 3)
+    upper = np.array([[k for _, k in tr] for tr in _LIMB_TRIPLES], bool)  # (28, 3)
+    Nc = N[..., cab, :]                                                   # (..., 28, 3, 2)
+    R = np.concatenate([Nc, np.broadcast_to(np.where(upper, 0.0, -1.0)[..., None], Nc.shape[:-1] + (1,))], -1)
+    h = np.where(upper, t_max - T0[..., cab], -T0[..., cab])              # (..., 28, 3)
+    a, bb, c = R[..., 0, :], R[..., 1, :], R[..., 2, :]
+    bxc = np.cross(bb, c)
+    det = np.sum(a * bxc, -1)
+    # Cramer: x = (h0 (b x c) + h1 (c x a) + h2 (a x b)) / det
+    with np.errstate(divide='ignore', invalid='ignore'):
+        x = (h[..., 0, None] * bxc + h[..., 1, None] * np.cross(c, a) + h[..., 2, None] * np.cross(a, bb)) \
+            / det[..., None]
+    T = T0[..., None, :] + np.einsum('...ij,...vj->...vi', N, x[..., :2])  # (..., 28, 4)
+    t = x[..., 2]
+    inside = np.all((T >= t[..., None] - _LIMB_TOL) & (T <= t_max + _LIMB_TOL), -1)
+    cand = np.where((np.abs(det) > 1e-12) & inside & np.isfinite(t), t, -np.inf)
+    return np.where(ok, np.max(cand, -1), np.nan)
+
+
 class FrameEvaluator:
     """Safety quantities of many frame designs over task poses (see module doc)."""
 
     def __init__(self, base: RobotConfig, points, speeds=None, *, elastic_sign: str | None = None,
                  constants='fixed', own_resolution: float = OWN_CONSTANTS_RESOLUTION, external_force=None,
-                 pairing: str | None = None):
+                 pairing: str | None = None, limb: LimbLoad | None = None):
         self.base = base
         self.points = np.asarray(points, dtype=float).reshape(-1, 3)
+        self.limb = limb
+        if limb is not None:
+            if np.shape(limb.wrench) != self.points.shape:
+                raise ValueError(f'limb.wrench has shape {np.shape(limb.wrench)}: expected one force per task '
+                                 f'point {self.points.shape}')
+            if base.elastic is not None:
+                raise ValueError(f'elastic group {base.elastic_group_name!r} with a limb: the limb statics '
+                                 '(cdlr_model.limb_statics, the controller\'s limb plan) has no elastic elements; '
+                                 "use elastic group 'none'")
+            if not (0.0 < limb.floor <= base.tension_max):
+                raise ValueError(f'limb floor = {limb.floor} N: expected 0 < floor <= T_max ({base.tension_max} N)')
         self.speeds = np.zeros(len(self.points)) if speeds is None else np.asarray(speeds, float).reshape(-1)
         self.sign = resolve_elastic_sign(base, elastic_sign)
         self.elastic_sign = 'physical' if self.sign > 0 else 'paper'
@@ -336,14 +425,43 @@ class FrameEvaluator:
                            dict(phi_TP=phi_TP, phi_T=phi_T, phi_KP=phi_KP, phi_K=phi_K, phi_Ph=phi_Ph,
                                 phi_Pv=phi_Pv))
 
+    def limb_highest_floor(self, pulleys, points=None, wrench=None) -> np.ndarray:
+        """(n, m) the highest floor t* (N) each design allows at each task point with the limb (see module doc).
+
+        NaN where the cables do not span the plane perpendicular to the limb; -inf where no tensions
+        <= T_max hold the pose.
+        """
+        if self.limb is None:
+            raise ValueError('no limb: construct the FrameEvaluator with limb=LimbLoad(...)')
+        pulleys = np.asarray(pulleys, float).reshape(-1, 4, 3)
+        P = self.points if points is None else np.asarray(points, float).reshape(-1, 3)
+        w = self.limb.wrench if wrench is None else np.asarray(wrench, float).reshape(-1, 3)
+        vec = pulleys[:, None, :, :] - P[None, :, None, :]            # (n, m, 4, 3)
+        L = np.sqrt(np.sum(vec * vec, -1))
+        with np.errstate(divide='ignore', invalid='ignore'):
+            u = vec / L[..., None]
+            d = self.limb.hip - P
+            dn = np.sqrt(np.sum(d * d, -1))
+            e = d / dn[:, None]
+        ok = np.all(L > 1e-9, -1) & (dn > 1e-6)[None]
+        e, w = np.broadcast_to(e, u.shape[:2] + (3,)), np.broadcast_to(w, u.shape[:2] + (3,))
+        with np.errstate(invalid='ignore', over='ignore'):
+            t = _limb_highest_floor(np.where(ok[..., None, None], u, np.nan), e, w, self.base.tension_max)
+        return np.where(ok, t, np.nan)
+
     # ---------------------------------------------------------------- objectives
     def objective(self, name: str, pulleys, penalty: float | None = None) -> np.ndarray:
         """Objective (n,) to minimise for pulleys (n, 4, 3) (see module doc)."""
         if name not in OBJECTIVES:
             raise ValueError(f'objective = {name!r}: expected one of {list(OBJECTIVES)}')
+        pen = DEFAULT_PENALTY[name] if penalty is None else float(penalty)
+        if name == 'limb_floor':
+            t = self.limb_highest_floor(pulleys)
+            below = ~(t >= self.limb.floor - _LIMB_TOL)          # below the floor, NaN or -inf
+            worst = np.min(np.where(np.isfinite(t), t, -self.base.tension_max), -1)
+            return -worst + pen * np.mean(below, -1)
         v = self.evaluate(pulleys)
         share = np.mean(v.feasible, -1)
-        pen = DEFAULT_PENALTY[name] if penalty is None else float(penalty)
         if name == 's_min':
             base = -np.min(v.s_struc, -1)
         elif name == 's_mean':
