@@ -19,6 +19,7 @@
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
 
+  <!-- pip: mcap (the rosbag2 metadata record of a single .mcap, bagdata.recorded_robot; no rosdep key, pinned in requirements.txt) -->
   <test_depend>cdlr_bringup</test_depend>  <!-- the session launcher writes the robot into a bag (test_robot_check) -->
   <test_depend>python3-pytest</test_depend>
 
