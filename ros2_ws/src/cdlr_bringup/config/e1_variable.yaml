@@ -1,8 +1,9 @@
 # Experiment E1 (sagittal flexion-extension, FSMVA paper) with variable
 # admittance, lockstep simulated time. The main job: the realistic robot (every hardware effect)
 # with the published 10 N stand-in on the 10 kg point mass; `--preset ideal` the ideal hardware;
-# `--preset realistic` the prosthetic limb hanging from a fixed hip, which this suspended robot
-# cannot pretension: its safety index stops it at once (docs/fidelity.md).
+# `--preset realistic` the prosthetic limb hanging from its hip: the controller pretensions the
+# cables before E1, the supervisor arms once they are up (docs/safety.md, the limb; run
+# --duration 16.1 for the start and a whole E1).
 # Run: ros2 run cdlr_bringup graph e1_variable.yaml   (or bash scripts/run_session.sh)
 # A standard ROS 2 parameter file (the node sections) plus the launcher's `graph:`.
 graph:

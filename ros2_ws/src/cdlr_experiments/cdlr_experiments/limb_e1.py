@@ -3,23 +3,24 @@
 The paper's set-up: the 10 kg prosthetic limb, knee locked, hanging from its hip in the
 ankle cuff (cdlr_sim.leg, preset realistic: every hardware effect). Each run:
 
-1. the start (cdlr_control.pretension_start): the drives in torque mode wind every cable
-   from its hanging tension (about 5.3 N) to the limb plan at the start pose
-   (cdlr_model.limb_statics, floor limb_floor = 15 N), the reference held, until every
-   measured tension has stayed above floor - margin for the dwell; its own checks brake
-   on a timeout, an over-tension, a cable that slackens after it was up;
+1. the controller's start (limb_start, cdlr_control.pretension_start): the drives in torque
+   mode wind every cable from its hanging tension (about 5.3 N) to the limb plan at the
+   start pose (cdlr_model.limb_statics, floor limb_floor = 15 N), the reference held, until
+   every measured tension has stayed above floor - margin for the dwell; its own checks
+   end the commands on a timeout, an over-tension, a cable that slackens after it was up;
 2. E1 (the controller with limb_length 0.82008: the 2-D null space, the pretension along
    the limb), from the moment the start is ready, with the drives' velocity loop.
 
-The supervisor's rule is applied to the measured tensions all along (SafetyEvaluator,
-S_index < S* = e-stop: the run ends there). Reported per run: the start's outcome and
+The supervisor's index rule is applied to the measured tensions from the end of the start
+(SafetyEvaluator, S_index < S* = e-stop: the run ends there), as its arming does
+(start_pretension). Reported per run: the start's outcome and
 time, the least true and measured tension and S_index of the start and of E1, the limb's
 compression range (the leg's push on the cuff along the limb, from cdlr_sim.leg; the
 controller's planned value beside it), the tracking error vs X_d, and the e-stop. `--drive-counts N` gives the
 drive's velocity loop an N-count encoder (hardware drive.encoder_counts_per_rev; the
 controller still reads robot.yaml's 2000): the what-if of docs/fidelity.md. `--graph` runs
-the same E1 through the node graph (no start procedure there: the controller does not run
-it yet) and reports the supervisor's summary.
+the same through the node graph (preset realistic: the controller's start, the supervisor
+armed once pretensioned) and reports the supervisor's summary.
 
     python -m cdlr_experiments.limb_e1 [--seeds 1 2 3] [--admittance none ...] [--drive-counts N]
                                        [--duration S] [--no-start] [--graph] [--set NAME=VALUE]
@@ -216,12 +217,13 @@ def _f(v, digits: int = 2) -> str:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog=f'python -m cdlr_experiments.{PROG}', description=__doc__.split('\n')[0])
     ap.add_argument('--seeds', type=int, nargs='+', default=[1, 2, 3], help='hardware seeds')
-    ap.add_argument('--admittance', nargs='+', choices=ADMITTANCES, default=list(ADMITTANCES))
+    ap.add_argument('--admittance', nargs='+', choices=ADMITTANCES, default=list(ADMITTANCES), metavar='MODE',
+                    help=f"admittances to run: {', '.join(ADMITTANCES)} (default all)")
     ap.add_argument('--drive-counts', type=int, default=0,
                     help="counts/rev of the drive's velocity loop (0 = robot.yaml's 2000)")
     ap.add_argument('--duration', type=float, default=None, help='E1 seconds (default: the whole 14.6 s)')
-    ap.add_argument('--no-start', action='store_true', help='no start procedure: E1 from hanging')
-    ap.add_argument('--graph', action='store_true', help='through the node graph (no start procedure)')
+    ap.add_argument('--no-start', action='store_true', help='no start procedure (limb_start false): E1 from hanging')
+    ap.add_argument('--graph', action='store_true', help='through the node graph (preset realistic)')
     ap.add_argument('--robot-config', default=None,
                     help="the controller's and the supervisor's robot file (default: the nominal robot.yaml)")
     ap.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
