@@ -8,6 +8,8 @@
   <license>Apache-2.0</license>
   <exec_depend>cdlr_model</exec_depend>
   <exec_depend>cdlr_safety</exec_depend>
+  <!-- the load of the prosthetic limb on the cuff: cdlr_sim.limb_load, for design cdlr with a limb -->
+  <exec_depend>cdlr_sim</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>

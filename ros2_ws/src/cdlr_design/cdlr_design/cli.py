@@ -6,7 +6,7 @@
     design hwrr-study --out DIR                                      every reading (docs/design.md)
     design twist                                                     the waist twist device's PAM lengths
     design cdlr --task e1|e2|waypoints|region ... --out DIR          optimise the CDLR frame's pulleys
-    design cdlr --task e1 --limb --objective limb_floor [--hip ..]   the same with the cuff on a limb at the hip
+    design cdlr --task e1 --limb [--hip ..] [--objective limb_s_min]  the same with the cuff on a limb at the hip
     design compare-graph --optimized robot.yaml --session S.yaml     default vs optimised frame, real graph
 
 Reading options of `hwrr` (defaults = the literal reading, see cdlr_design.hwrr):
@@ -224,8 +224,10 @@ def _cdlr(args, parser) -> int:
     if args.group:
         base = base.with_changes(elastic_group=args.group)
     use_limb = args.limb or args.limb_length is not None
-    if args.objective == 'limb_floor' and not use_limb:
-        parser.error('--objective limb_floor needs the limb: add --limb (or --limb-length L)')
+    if args.objective is None:
+        args.objective = 'limb_s_min' if use_limb else 's_min'
+    if args.objective in frame.LIMB_OBJECTIVES and not use_limb:
+        parser.error(f'--objective {args.objective} needs the limb: add --limb (or --limb-length L)')
     if use_limb and args.task != 'e1':
         parser.error(f'--limb with --task {args.task}: the limb\'s load is E1\'s swing about --hip (use --task e1)')
     if use_limb and base.elastic is not None:
@@ -423,7 +425,8 @@ def _add_cdlr_parser(sub) -> None:
     c.add_argument('--hip-angle', type=float, default=30.0, help='E1: maximum hip flexion (deg)')
     c.add_argument('--limb', action='store_true',
                    help='E1: the cuff on the prosthetic limb hinged at --hip (thigh + calf, knee locked, the leg of '
-                        'cdlr_sim.leg): the cables supply only the force across the limb (objective limb_floor)')
+                        'cdlr_sim.leg): the cables supply only the force across the limb (default objective '
+                        'limb_s_min)')
     c.add_argument('--limb-length', type=float, default=None, metavar='L',
                    help='E1: the limb length hip to cuff (m) instead of --thigh + --calf (their ratio kept); '
                         'implies --limb')
@@ -436,7 +439,9 @@ def _add_cdlr_parser(sub) -> None:
     c.add_argument('--waypoints', default=None, help='waypoint CSV (t, x, y, z) for --task waypoints')
     c.add_argument('--region', type=float, nargs=6, default=None, metavar=('X0', 'X1', 'Y0', 'Y1', 'Z0', 'Z1'))
     c.add_argument('--region-resolution', type=float, default=0.05)
-    c.add_argument('--objective', choices=frame.OBJECTIVES, default='s_min')
+    c.add_argument('--objective', choices=frame.OBJECTIVES, default=None,
+                   help='s_min (default), s_mean, feasible, cond; with --limb: limb_s_min (default: S_struc min of '
+                        "the controller's limb plan) or limb_floor (headroom only: the worst highest floor)")
     c.add_argument('--penalty', type=float, default=None,
                    help='weight of (1 - feasible share) added to the objective (default per objective)')
     c.add_argument('--z-range', type=float, nargs=2, default=(0.76, 0.80), metavar=('ZLO', 'ZHI'),

@@ -39,14 +39,24 @@ penalty x (1 - feasible share) (constraint as a penalty; 0 for 'feasible').
 The cuff on a limb (LimbLoad, issue 18 part 5): the objectives above treat P as
 a free 3-DOF point under a constant force. With a limb hinged at a hip, P has 2
 DOF, the cables supply only the wrench perpendicular to the limb and the four
-tensions have a 2-D null space (cdlr_model.limb_statics). 'limb_floor' =
--(min over the task of the highest floor t* every cable can be kept at, with
-tensions <= T_max, for the limb's wrench at each point) + penalty x (share of
-the task where t* is below the limb's floor, the controller's limb_floor 15 N
-by default, or no tensions hold the pose). t* is computed here independently
-(an SVD of the 2 x 4 perpendicular statics, the LP max t s.t. t <= T <= T_max
-by Cramer's rule on its 28 candidate vertices), vectorised over designs x
-poses; the tests check it against limb_statics pose by pose.
+tensions have a 2-D null space (cdlr_model.limb_statics). Two objectives:
+
+* 'limb_s_min' = -(min over the task of S_struc of the controller's limb plan)
+  + penalty x (share of the task where the plan misses the floor). The plan is
+  limb_statics.distribute_limb_tensions (the least pretension keeping every
+  cable at the limb's floor, the controller's limb_floor 15 N by default),
+  called once on designs x poses; S_struc of its tensions is the same
+  computation as for the min-variance tensions (evaluate_tensions, as
+  SafetyEvaluator.evaluate on measured tensions), with the evaluator's
+  constants: what the supervisor, not told about the limb, computes.
+* 'limb_floor' (headroom only) = -(min over the task of the highest floor t*
+  every cable can be kept at, with tensions <= T_max, for the limb's wrench at
+  each point) + penalty x (share of the task where t* is below the floor, or no
+  tensions hold the pose). t* is computed here independently (an SVD of the
+  2 x 4 perpendicular statics, the LP max t s.t. t <= T <= T_max by Cramer's
+  rule on its 28 candidate vertices), vectorised over designs x poses.
+
+The tests check both against limb_statics and SafetyEvaluator pose by pose.
 """
 from __future__ import annotations
 
@@ -58,9 +68,12 @@ import numpy as np
 from cdlr_model.config import RobotConfig
 from cdlr_model.statics import resolve_elastic_sign
 
-OBJECTIVES = ('s_min', 's_mean', 'feasible', 'cond', 'limb_floor')
+OBJECTIVES = ('s_min', 's_mean', 'feasible', 'cond', 'limb_s_min', 'limb_floor')
+LIMB_OBJECTIVES = ('limb_s_min', 'limb_floor')      # need FrameEvaluator(limb=...)
+# limb_s_min: per unit share of the task where the limb plan misses the floor, as s_min's [chosen];
 # limb_floor: N per unit share of the task below the floor (1 N per 1 %) [chosen]
-DEFAULT_PENALTY = {'s_min': 1.0, 's_mean': 1.0, 'feasible': 0.0, 'cond': 10.0, 'limb_floor': 100.0}
+DEFAULT_PENALTY = {'s_min': 1.0, 's_mean': 1.0, 'feasible': 0.0, 'cond': 10.0, 'limb_s_min': 1.0,
+                   'limb_floor': 100.0}
 LIMB_FLOOR = 15.0              # N, the controller's default limb_floor (docs/safety.md)
 TAN_CAP = 1e3                  # as cdlr_safety.index.TAN_THETA_CAP
 SLACK_THRESHOLD = 1.0          # N, as cdlr_safety.index.DEFAULT_SLACK_THRESHOLD
@@ -340,15 +353,20 @@ class FrameEvaluator:
             self.scan_points = np.stack(np.meshgrid(*axes, indexing='ij'), -1).reshape(-1, 3)
 
     # -------------------------------------------------------------- core batch
-    def _statics(self, pulleys, P):
-        """u, L, t_e, tensions, feasible, cond, ok for pulleys (n, 4, 3) x P (m, 3)."""
-        cfg = self.base
+    def _geometry(self, pulleys, P):
+        """u (n, m, 4, 3) unit vectors P -> pulleys, L (n, m, 4), the elastic forces t_e (n, m, 4)."""
         vec = pulleys[:, None, :, :] - P[None, :, None, :]            # (n, m, 4, 3)
         L = np.sqrt(np.sum(vec * vec, -1))
         with np.errstate(divide='ignore', invalid='ignore'):
             u = vec / L[..., None]
-        g = cfg.elastic
+        g = self.base.elastic
         t_e = np.zeros(L.shape) if g is None else g.stiffness * (L - g.free_length)
+        return u, L, t_e
+
+    def _statics(self, pulleys, P):
+        """u, L, t_e, tensions, feasible, cond, ok for pulleys (n, 4, 3) x P (m, 3)."""
+        cfg = self.base
+        u, L, t_e = self._geometry(pulleys, P)
         w = -self.force - self.sign * np.einsum('...ij,...i->...j', u, t_e)
         T, feasible, cond, ok = _svd_statics(u, w, cfg.tension_min, cfg.tension_max)
         ok = ok & np.all(L > 1e-9, -1)
@@ -383,10 +401,28 @@ class FrameEvaluator:
 
     def evaluate(self, pulleys, points=None) -> FrameValues:
         """All quantities for pulleys (n, 4, 3) at the task points (or `points`)."""
-        cfg = self.base
         pulleys = np.asarray(pulleys, float).reshape(-1, 4, 3)
         P = self.points if points is None else np.asarray(points, float).reshape(-1, 3)
         u, L, t_e, T, feasible, cond, ok = self._statics(pulleys, P)
+        return self._values(pulleys, P, u, L, t_e, T, feasible, cond, ok)
+
+    def evaluate_tensions(self, pulleys, tensions, points=None) -> FrameValues:
+        """The quantities of given tensions (n, m, 4) (e.g. the limb plan's) for pulleys (n, 4, 3) at the task points.
+
+        As cdlr_safety.index.SafetyEvaluator.evaluate (measured tensions): no feasibility test
+        (feasible = finite tensions and geometry), S_struc 0 where a tension is not finite, slack, over
+        T_max or the pose is degenerate; cond is not computed (NaN).
+        """
+        pulleys = np.asarray(pulleys, float).reshape(-1, 4, 3)
+        P = self.points if points is None else np.asarray(points, float).reshape(-1, 3)
+        u, L, t_e = self._geometry(pulleys, P)
+        T = np.broadcast_to(np.asarray(tensions, float), L.shape)
+        ok = np.all(L > 1e-9, -1) & np.all(np.isfinite(T), -1) & np.all(np.isfinite(P), -1)[None]
+        return self._values(pulleys, P, u, L, t_e, T, ok, np.full(ok.shape, np.nan), ok)
+
+    def _values(self, pulleys, P, u, L, t_e, T, feasible, cond, ok) -> FrameValues:
+        """The factors and S_struc of tensions T (n, m, 4) (see module doc); `ok` False: degenerate."""
+        cfg = self.base
         sv = self._stiffness_sv(u, L, T, t_e)
         if self.constants_mode == 'own':
             c = self.own_constants(pulleys)
@@ -449,12 +485,36 @@ class FrameEvaluator:
             t = _limb_highest_floor(np.where(ok[..., None, None], u, np.nan), e, w, self.base.tension_max)
         return np.where(ok, t, np.nan)
 
+    def limb_plan(self, pulleys, points=None, wrench=None):
+        """The controller's limb plan for each design at each task point: cdlr_model.limb_statics'
+        LimbTensions over (n, m), the least pretension keeping every cable at the limb's floor
+        (t_min = min(floor, T_min), t_max = T_max, as FsmvaController with a limb)."""
+        from cdlr_model.limb_statics import distribute_limb_tensions
+        if self.limb is None:
+            raise ValueError('no limb: construct the FrameEvaluator with limb=LimbLoad(...)')
+        pulleys = np.asarray(pulleys, float).reshape(-1, 4, 3)
+        P = self.points if points is None else np.asarray(points, float).reshape(-1, 3)
+        w = self.limb.wrench if wrench is None else np.asarray(wrench, float).reshape(-1, 3)
+        u, L, _ = self._geometry(pulleys, P)
+        u = np.where(np.all(L > 1e-9, -1)[..., None, None], u, np.nan)
+        cfg, floor = self.base, self.limb.floor
+        return distribute_limb_tensions(u, P[None], self.limb.hip, self.limb.length, w[None], floor,
+                                        min(floor, cfg.tension_min), cfg.tension_max)
+
+    def limb_s_struc(self, pulleys, points=None, wrench=None):
+        """(S_struc (n, m) of the limb plan's tensions, the plan): what the supervisor computes from them."""
+        plan = self.limb_plan(pulleys, points, wrench)
+        return self.evaluate_tensions(pulleys, plan.tensions, points).s_struc, plan
+
     # ---------------------------------------------------------------- objectives
     def objective(self, name: str, pulleys, penalty: float | None = None) -> np.ndarray:
         """Objective (n,) to minimise for pulleys (n, 4, 3) (see module doc)."""
         if name not in OBJECTIVES:
             raise ValueError(f'objective = {name!r}: expected one of {list(OBJECTIVES)}')
         pen = DEFAULT_PENALTY[name] if penalty is None else float(penalty)
+        if name == 'limb_s_min':
+            s, plan = self.limb_s_struc(pulleys)
+            return -np.min(s, -1) + pen * (1.0 - np.mean(plan.floor_met, -1))
         if name == 'limb_floor':
             t = self.limb_highest_floor(pulleys)
             below = ~(t >= self.limb.floor - _LIMB_TOL)          # below the floor, NaN or -inf

@@ -4,7 +4,8 @@ Along E1 (cdlr_model.trajectories 'e1': the ankle on the sphere of the limb arou
 the cables must hold the cuff (1 kg) and supply the force that swings the limb: the
 prosthetic leg of cdlr_sim.leg (10 kg, knee locked, Dempster's split) needs the hip torque
 tau = I_hip theta'' + b theta' + m g r_com sin(theta), i.e. tau / L at the ankle along the
-swing. The limb takes every force along itself. For each pretension floor this prints:
+swing (cdlr_sim.limb_load: limb_model, e1_wrench). The limb takes every force along itself. For
+each pretension floor this prints:
 
 * the constrained distribution (cdlr_model.limb_statics): min / max tension, the highest floor
   the path allows (max-min tension), the limb's compression (the hip's reaction);
@@ -25,20 +26,11 @@ import sys
 
 import numpy as np
 
+# the limb's load, re-exported (moved to cdlr_sim.limb_load, where cdlr_design uses it too)
+from cdlr_sim.limb_load import e1_wrench, limb_model  # noqa: F401
+
 PROG = 'limb_margins'
 HIP = (0.25, 0.84, 1.2)          # E1's hip (docs/experiments.md), the leg's default
-
-
-def limb_model(leg_params=None) -> dict:
-    """Mass, COM distance from the hip, inertia about the hip, joint damping, length of the locked leg."""
-    from cdlr_sim.leg import leg_config, segment_parameters
-    p = leg_config({'variant': 'prosthetic', **(leg_params or {})})
-    s = segment_parameters(p)
-    m = s['m1'] + s['m2']
-    r2 = s['L1'] + s['c2']
-    return {'mass': m, 'com': (s['m1'] * s['c1'] + s['m2'] * r2) / m, 'length': s['L1'] + s['L2'],
-            'inertia': s['I1'] + s['m1'] * s['c1'] ** 2 + s['I2'] + s['m2'] * r2 ** 2,
-            'damping': p['joint_damping'], 'cuff_mass': p['cuff_mass'], 'hip': np.array(p['hip'], dtype=float)}
 
 
 def e1_path(rate: float = 200.0):
@@ -48,21 +40,6 @@ def e1_path(rate: float = 200.0):
     t = np.arange(0.0, tr.duration + 1e-9, 1.0 / rate)
     X, V, A = (np.array(v) for v in zip(*(tr.sample(ti) for ti in t)))
     return t, X, V, A
-
-
-def e1_wrench(limb: dict, X, V, A, g: float = 9.81, patient_force=None) -> np.ndarray:
-    """(n, 3): the force the cables must supply on the cuff along E1 (w = -(every non-cable force))."""
-    rel = X - limb['hip']
-    L = np.linalg.norm(rel, axis=1)
-    tangent = np.column_stack([np.zeros(len(X)), -rel[:, 2], rel[:, 1]]) / L[:, None]     # d(ankle)/d(theta) / L
-    theta = np.arctan2(rel[:, 1], -rel[:, 2])
-    theta_d = np.sum(V * tangent, axis=1) / L
-    theta_dd = np.sum(A * tangent, axis=1) / L
-    tau = limb['inertia'] * theta_dd + limb['damping'] * theta_d + limb['mass'] * g * limb['com'] * np.sin(theta)
-    w = limb['cuff_mass'] * (A - np.array([0.0, 0.0, -g])) + (tau / L)[:, None] * tangent
-    if patient_force is not None:
-        w = w - np.asarray(patient_force, dtype=float)
-    return w
 
 
 def measured_tensions(true_robot, cfg, t, X, V, T, noise_seed: int, efficiency: float) -> np.ndarray:
