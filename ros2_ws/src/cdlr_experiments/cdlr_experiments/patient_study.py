@@ -58,6 +58,57 @@ def _sign_changes(t, x, band):
     return out
 
 
+def controller_params(admittance: str, coping: bool = False) -> dict:
+    """The controller parameters of a run: the admittance, the 0.2 s force tare, the coping measures if asked."""
+    return {'admittance.mode': admittance, 'force_tare_time': 0.2, **(COPING if coping else {})}
+
+
+def make_patient(name: str):
+    """A fresh cdlr_sim.leg.LegPatient of PATIENTS[name], recording its voluntary torque (history)."""
+    from cdlr_sim.leg import LegPatient
+    leg = LegPatient(PATIENTS[name])
+    leg.history = []
+    return leg
+
+
+def run_metrics(res, estop_threshold: float, leg=None) -> dict:
+    """The per-run metrics of a ClosedLoopResult (tracking, force, switches, S_index, stops); see the docstring.
+
+    leg: the LegPatient of the run (its voluntary-intent switches when active), or None (another patient model).
+    """
+    st = res.stats('X_d')
+    F = res.F_patient
+    Fn = np.linalg.norm(F, axis=1)
+    Vd = np.gradient(res.X_d, res.t, axis=0)
+    power = np.einsum('ij,ij->i', F, Vd)
+    speed = np.linalg.norm(Vd, axis=1)
+    proj = np.where(speed > 0.002, power / np.maximum(speed, 1e-9), 0.0)      # force along the motion
+    intent = _sign_changes(res.t, proj, 1.0)
+    out = dict(
+        rmse_mm=st['all'].rmse * 1e3, mean_mm=st['all'].mean * 1e3, max_mm=st['all'].max * 1e3,
+        active_mean_mm=st['active'].mean * 1e3 if 'active' in st else math.nan,
+        passive_mean_mm=st['passive'].mean * 1e3 if 'passive' in st and st['passive'].n else math.nan,
+        force_rms_N=float(np.sqrt(np.mean(Fn ** 2))), force_peak_N=float(np.max(Fn)),
+        F_hat_rms_N=float(np.sqrt(np.mean(np.sum(res.F_hat ** 2, axis=1)))),
+        mode_switches_s=[round(v, 3) for v in res.mode_switches],
+        force_intent_switches_s=[round(v, 3) for v in intent[:8]],
+        s_index_min=float(np.nanmin(res.S_index)), s_index_max=float(np.nanmax(res.S_index)),
+        min_tension_N=float(np.min(res.tensions_min)))
+    if leg is not None and leg.p['behaviour'] == 'active' and leg.history:
+        h = np.array(leg.history)
+        from cdlr_model.trajectories import make_trajectory
+        tr = make_trajectory('e1')
+        vz = np.array([tr.sample(t)[1][1] for t in h[:, 0]])     # the ankle's forward speed ~ hip speed
+        out['voluntary_intent_switches_s'] = [round(v, 3) for v in _sign_changes(h[:, 0], h[:, 1] * vz, 0.01)[:8]]
+    stops = []
+    if out['s_index_min'] < estop_threshold:
+        stops.append(f"S_index {out['s_index_min']:.4f} < S*")
+    if out['min_tension_N'] < 1.0:
+        stops.append(f"slack cable ({out['min_tension_N']:.1f} N)")
+    out['stops'] = '; '.join(stops) or 'no'
+    return out
+
+
 def run_one(spec: dict) -> dict:
     out = {'patient': spec['patient'], 'admittance': spec['admittance'], 'status': 'ok', 'reason': ''}
     t0 = time.perf_counter()
@@ -65,43 +116,12 @@ def run_one(spec: dict) -> dict:
         from cdlr_experiments.closed_loop import run_closed_loop
         from cdlr_model.config import default_config
         from cdlr_safety.index import SafetyEvaluator
-        from cdlr_sim.leg import LegPatient
         cfg = default_config()
-        leg = LegPatient(PATIENTS[spec['patient']])
-        leg.history = []
-        params = {'admittance.mode': spec['admittance'], 'force_tare_time': 0.2, **(COPING if spec['coping'] else {})}
-        res = run_closed_loop('e1', params, duration=spec['duration'], config=cfg, hardware='realistic',
-                              hardware_seed=1, seed=1, patient=leg, s_index=SafetyEvaluator(cfg))
-        st = res.stats('X_d')
-        F = res.F_patient
-        Fn = np.linalg.norm(F, axis=1)
-        Vd = np.gradient(res.X_d, res.t, axis=0)
-        power = np.einsum('ij,ij->i', F, Vd)
-        speed = np.linalg.norm(Vd, axis=1)
-        proj = np.where(speed > 0.002, power / np.maximum(speed, 1e-9), 0.0)      # force along the motion
-        intent = _sign_changes(res.t, proj, 1.0)
-        out.update(
-            rmse_mm=st['all'].rmse * 1e3, mean_mm=st['all'].mean * 1e3, max_mm=st['all'].max * 1e3,
-            active_mean_mm=st['active'].mean * 1e3 if 'active' in st else math.nan,
-            passive_mean_mm=st['passive'].mean * 1e3 if 'passive' in st and st['passive'].n else math.nan,
-            force_rms_N=float(np.sqrt(np.mean(Fn ** 2))), force_peak_N=float(np.max(Fn)),
-            F_hat_rms_N=float(np.sqrt(np.mean(np.sum(res.F_hat ** 2, axis=1)))),
-            mode_switches_s=[round(v, 3) for v in res.mode_switches],
-            force_intent_switches_s=[round(v, 3) for v in intent[:8]],
-            s_index_min=float(np.nanmin(res.S_index)), s_index_max=float(np.nanmax(res.S_index)),
-            min_tension_N=float(np.min(res.tensions_min)))
-        if leg.p['behaviour'] == 'active' and leg.history:
-            h = np.array(leg.history)
-            from cdlr_model.trajectories import make_trajectory
-            tr = make_trajectory('e1')
-            vz = np.array([tr.sample(t)[1][1] for t in h[:, 0]])     # the ankle's forward speed ~ hip speed
-            out['voluntary_intent_switches_s'] = [round(v, 3) for v in _sign_changes(h[:, 0], h[:, 1] * vz, 0.01)[:8]]
-        stops = []
-        if out['s_index_min'] < cfg.estop_threshold:
-            stops.append(f"S_index {out['s_index_min']:.4f} < S*")
-        if out['min_tension_N'] < 1.0:
-            stops.append(f"slack cable ({out['min_tension_N']:.1f} N)")
-        out['stops'] = '; '.join(stops) or 'no'
+        leg = make_patient(spec['patient'])
+        res = run_closed_loop('e1', controller_params(spec['admittance'], spec['coping']), duration=spec['duration'],
+                              config=cfg, hardware='realistic', hardware_seed=1, seed=1, patient=leg,
+                              s_index=SafetyEvaluator(cfg))
+        out.update(run_metrics(res, cfg.estop_threshold, leg))
     except Exception as exc:          # noqa: BLE001
         out.update(status='failed', reason=f'{type(exc).__name__}: {exc}')
     out['wall_s'] = time.perf_counter() - t0
