@@ -64,7 +64,7 @@ def _summary(domain_id, tmp_path, name, *args):
     # the prosthetic limb moved from hanging, without the start (the controller's pretension, the supervisor's
     # arming): S_index stops it at once (e-stop, brake, the stop reason)
     (('e1_variable.yaml', '--duration', '0.5', '--preset', 'realistic', '--set', 'cdlr_fsmva.limb_start=false',
-      '--set', 'cdlr_safety_supervisor.start_pretension=0.0'),
+      '--set', 'cdlr_safety_supervisor.start_pretension=0.0', '--set', 'cdlr_driver.index_arm_tension=0.0'),
      {'--compose': {compose.COMPOSED: 0, 'viz': 0}}),
 ])
 def test_composed_gives_the_summary_of_separate_processes(domain_id, tmp_path, session, variants):

@@ -22,6 +22,8 @@ from typing import Callable, NamedTuple, Sequence
 
 import numpy as np
 
+from cdlr_model.pretension_check import PRETENSIONING, PretensionStart, PretensionStartParams
+
 from .brake import BrakeLatch
 from .stats import LatencyStats
 
@@ -47,6 +49,11 @@ class DriverSettings:
     command_timeout: float = 0.04           # s on the driver's clock (wall: monotonic; sim: simulated)
     heartbeat_timeout: float = 0.04         # s; 0 disables the heartbeat watchdog
     brake_on_index_below: float = field(kw_only=True)   # <= 0 disables
+    # a start from hanging (a limb): the index rule waits until every published tension has stayed
+    # >= index_arm_tension (N) for index_arm_dwell s, as the supervisor's arming does; 0 = from the start
+    index_arm_tension: float = 0.0
+    index_arm_dwell: float = 0.5
+    index_arm_timeout: float = 6.0        # s; not pretensioned by then: the rule applies (and brakes)
     lockstep_wait_timeout: float = 0.5      # wall s
     exclusive_inputs: bool = True
     exclusive_check_periods: int = 5
@@ -225,6 +232,16 @@ class DriverCore:
         self._last_command_step = 0
         self.heartbeat_watchdog = ResponseWatchdog('awaiting_first_heartbeat', 'heartbeat_timeout',
                                                    s.heartbeat_timeout, monotonic, enabled=s.heartbeat_watched)
+        # the index rule's own arming on the tensions the driver publishes (the supervisor arms on the same
+        # samples, so in lockstep both arm at the same one); a failed start arms it at once
+        self.index_arming = None
+        if s.index_arm_tension > 0:
+            try:
+                self.index_arming = PretensionStart(PretensionStartParams(
+                    floor=s.index_arm_tension, margin=0.0, dwell=s.index_arm_dwell, timeout=s.index_arm_timeout,
+                    t_max=1e9, slack=0.0))
+            except ValueError as exc:
+                raise ValueError(f"parameter 'index_arm_timeout' / 'index_arm_dwell': {exc}") from None
         # lockstep
         self.sample_stamp_ns = self.t_ns   # stamp of the last published sensor sample
         self.silent_peers: set[str] = set()
@@ -332,7 +349,14 @@ class DriverCore:
 
     def _index_unsafe(self, index: float) -> bool:
         thr = self.settings.brake_on_index_below
+        if self.index_arming is not None and self.index_arming.decision.state == PRETENSIONING:
+            return False                            # the hanging start: the supervisor's start checks judge it
         return thr > 0 and not (index >= thr)      # NaN counts as unsafe
+
+    def tensions_published(self, t: float, tensions) -> None:
+        """The measured tensions of a published sample (sensor time t, s): the index rule's arming."""
+        if self.index_arming is not None:
+            self.index_arming.update(t, tensions)
 
     def estop(self, latched: bool) -> None:
         """The supervisor's latched e-stop; its clearing clears only the 'estop' reason."""

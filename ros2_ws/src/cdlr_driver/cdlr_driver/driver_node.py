@@ -102,6 +102,13 @@ PARAMS = [
     rc.Param('brake_on_index_below', None, "brake when the heartbeat S_index is below this; unset: the robot "
              "config's stop threshold S* (safety.estop_threshold), resolved at start; <= 0 disables",
              lo=-1.0, hi=1.0, kind='number', optional=True),
+    rc.Param('index_arm_tension', 0.0, 'a start from hanging (a limb on a hip): brake_on_index_below applies once '
+             'every published tension has stayed at or above this (N, 50 ms low-pass) for index_arm_dwell, '
+             "as the supervisor's start_pretension (the same samples: in lockstep both arm at the same one); "
+             '0 = from the first heartbeat', lo=0.0, hi=1000.0),
+    rc.Param('index_arm_dwell', 0.5, 'with index_arm_tension: every cable up this long (s)', lo=0.0, hi=60.0),
+    rc.Param('index_arm_timeout', 6.0, 'with index_arm_tension: not pretensioned within this time of the first '
+             'sample (s): the index rule applies from then on', lo=0.0, hi=600.0),
     rc.Param('lockstep_wait_timeout', 0.5,
              'lockstep: wall seconds to wait for the command and heartbeat of a sample before braking; '
              'any clock: at the end of the run (duration), the longest wait for the last sample\'s answers',
@@ -167,6 +174,9 @@ class DriverNode(Node):
         self.sim = settings.sim_clock
         self.lockstep = settings.lockstep
         self.dt = settings.period
+        if p['index_arm_tension'] > 0 and not p['index_arm_timeout'] > p['index_arm_dwell']:
+            raise rc.ParameterError(f"parameter 'index_arm_timeout' = {p['index_arm_timeout']}: must be longer "
+                                    f"than index_arm_dwell ({p['index_arm_dwell']} s)", 'index_arm_timeout')
         if p['substep'] > self.dt:
             raise rc.ParameterError(f"parameter 'substep' = {p['substep']}: must not exceed the control period "
                                     f'{self.dt}')
@@ -361,6 +371,7 @@ class DriverNode(Node):
             reading = hw.read()
         tensions = reading.tensions
         if tensions is not None:
+            core.tensions_published(t, tensions)
             if self.fast:
                 self.pub_ten.publish(self.enc_tensions.encode(t_ns, (), (), tensions.tolist()))
             else:

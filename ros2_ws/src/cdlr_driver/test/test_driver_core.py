@@ -338,6 +338,31 @@ def test_index_threshold(threshold, index, brakes):
     assert ('index_below_threshold' in h.reasons) == brakes
 
 
+def test_the_index_rule_arms_once_the_published_tensions_are_up():
+    h = Harness(index_arm_tension=12.0, index_arm_dwell=0.1).start()
+    hanging = [5.0, 5.5, 3.1, 5.2]
+    for k in range(50):                                   # the hanging start: S_index below S*, no brake
+        h.core.tensions_published(k * 1e-3, hanging)
+        h.core.heartbeat(0.004)
+    assert not h.reasons and h.period() is not None
+    t = 0.05
+    while h.core.index_arming.decision.state == 'pretensioning':
+        t += 1e-3
+        h.core.tensions_published(t, [15.0] * 4)
+        h.core.heartbeat(0.02)
+        assert not h.reasons and t < 0.5
+    h.core.heartbeat(0.004)                               # armed: the rule applies
+    assert h.reasons == {'index_below_threshold'}
+
+
+def test_a_start_that_never_pretensions_arms_the_index_rule_at_its_timeout():
+    h = Harness(index_arm_tension=12.0, index_arm_dwell=0.1, index_arm_timeout=0.2).start()
+    for k in range(201):
+        h.core.tensions_published(k * 1e-3, [5.0] * 4)
+        h.core.heartbeat(0.004)
+    assert h.core.index_arming.decision.state == 'failed' and h.reasons == {'index_below_threshold'}
+
+
 def test_estop_engages_and_its_clearing_clears_only_the_estop_reason():
     h = Harness().start()
     h.core.estop(True)

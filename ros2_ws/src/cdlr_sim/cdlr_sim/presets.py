@@ -11,8 +11,8 @@ realistic hardware the supervisor's tracker consistency limit):
                limb, knee locked, hanging from its hip, in the ankle cuff; the controller told
                the limb (its length and hip, as a therapist measures them: limb_statics'
                distribution, its start from hanging), the supervisor's index rule armed once the
-               cables are pretensioned (start_pretension), the driver's copy of that rule off
-               (it would brake the hanging start; the supervisor's e-stop brakes instead)
+               cables are pretensioned (start_pretension), and the driver's copy of that rule
+               armed the same way on the same samples (index_arm_tension)
 
 A session selects one with `graph: preset: NAME` (the launcher's --preset overrides it);
 the parameters a session file sets itself are kept (so a session can put another patient
@@ -33,13 +33,14 @@ _LIMB_CONTROLLER = {'limb_length': 0.82008, 'limb_hip': [0.25, 0.84, 1.2]}
 # (docs/safety.md). The supervisor arms its index and slack rules once every measured tension has
 # stayed >= 12 N (the controller's limb_floor 15 N - its 3 N start margin) for 0.5 s.
 _LIMB_SUPERVISOR = {'start_pretension': 12.0}
+_LIMB_DRIVER = {'index_arm_tension': 12.0}    # the driver's copy of the index rule arms the same way
 PRESETS: dict[str, dict] = {
     'ideal': {'cdlr_driver': {'hardware': 'ideal', 'patient_type': 'constant', 'patient_force': [0.0, 0.0, -10.0]}},
     'paper': {'cdlr_driver': {'hardware': 'realistic', 'patient_type': 'constant',
                               'patient_force': [0.0, 0.0, -10.0]},
               'cdlr_safety_supervisor': dict(_REALISTIC_SUPERVISOR)},
     'realistic': {'cdlr_driver': {'hardware': 'realistic', 'patient_type': 'leg',
-                                  'patient_leg': '{variant: prosthetic}', 'brake_on_index_below': 0.0},
+                                  'patient_leg': '{variant: prosthetic}', **_LIMB_DRIVER},
                   'cdlr_fsmva': dict(_LIMB_CONTROLLER),
                   'cdlr_safety_supervisor': {**_REALISTIC_SUPERVISOR, **_LIMB_SUPERVISOR}},
 }
