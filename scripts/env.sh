@@ -10,6 +10,11 @@ _cdlr_u=$-; set +u
 . "$_cdlr_root/ros2_ws/install/setup.bash"
 case $_cdlr_u in *u*) set -u;; esac
 export RMW_IMPLEMENTATION="${RMW_IMPLEMENTATION:-rmw_fastrtps_cpp}"
+# One BLAS thread per process: the nodes and the fits multiply small matrices, and OpenBLAS's
+# spinning threads, one per core in every process, thrash a machine that runs several of them: the
+# estimator's tests took 157 s beside another job, 2.7 s with one thread (docs/testing.md#time).
+export OPENBLAS_NUM_THREADS="${OPENBLAS_NUM_THREADS:-1}" OMP_NUM_THREADS="${OMP_NUM_THREADS:-1}"
+export MKL_NUM_THREADS="${MKL_NUM_THREADS:-1}"
 # The transport (cdlr_bag.transport, docs/install.md#transport): UDP on 127.0.0.1 only, no shared
 # memory, unless CDLR_TRANSPORT=shm. On a refusal, rmw's localhost-only setup: nothing leaves the machine.
 if _cdlr_t="$(python -m cdlr_bag.transport --exports)"; then
