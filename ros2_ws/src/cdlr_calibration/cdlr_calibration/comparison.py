@@ -16,7 +16,9 @@ cdlr_experiments.patient_study (PATIENTS, its controller parameters: force_tare_
 The per-run metrics are patient_study.run_metrics (tracking against X_d, cuff force, mode
 switches, S_index range, the supervisor's stop: reported, not executed), and here how long its
 causes last: the share of the S_index samples below S* and of the control periods with a cable
-below 1 N true tension. The table gives mean +- SD over the seeds; the JSON every run.
+below 1 N true tension, and whether a cause is met after the first START_S = 0.1 s (the
+patient's load lands on the cuff at t = 0, a start transient of the in-process harness).
+The table gives mean +- SD over the seeds; the JSON every run.
 """
 from __future__ import annotations
 
@@ -37,6 +39,7 @@ MODELS = ('nominal', 'calibrated')
 STAND_IN_FORCE = (0.0, 0.0, -10.0)
 FIXED = ('small', 'medium', 'large')
 SLACK_N = 1.0             # N: a slack cable, as patient_study.run_metrics judges it
+START_S = 0.1             # s: the start transient (the patient's load landing on the cuff at t = 0)
 
 
 def calibrated_models(seeds, cache: str | None, files: dict | None = None, log=None) -> dict:
@@ -91,6 +94,12 @@ def run_spec(spec: dict) -> dict:
         judged = np.isfinite(res.S_index)      # how long the stop's causes last (run_metrics: whether at all)
         out['below_s_star_fraction'] = float(np.mean(res.S_index[judged] < model.estop_threshold))
         out['slack_fraction'] = float(np.mean(res.tensions_min < SLACK_N))
+        out['slack_fraction_per_cable'] = [float(v) for v in np.mean(res.tensions < SLACK_N, axis=0)]
+        cause = (judged & (res.S_index < model.estop_threshold)) | (res.tensions_min < SLACK_N)
+        k = np.flatnonzero(cause)
+        out['first_stop_s'] = float(res.t[k[0]]) if k.size else None
+        k = np.flatnonzero(cause & (res.t >= START_S))
+        out['first_stop_after_start_s'] = float(res.t[k[0]]) if k.size else None
     except Exception as exc:          # noqa: BLE001
         out.update(status='failed', reason=f'{type(exc).__name__}: {exc}')
     out['wall_s'] = time.perf_counter() - t0
@@ -124,6 +133,15 @@ def _pct(fractions) -> str:
     return _ms([100.0 * x for x in fractions], '.0f')
 
 
+def _after_start(row) -> str:
+    """Seeds that would stop after the start transient, and the range of the first such time."""
+    t = [x for x in row['first_stop_after_start_s'] if x is not None]
+    text = f"{row['would_stop_after_start']}/{len(row['seeds'])}"
+    if t:
+        text += f' ({min(t):.2f} s)' if min(t) == max(t) else f' ({min(t):.2f}-{max(t):.2f} s)'
+    return text
+
+
 def _switches(row) -> str:
     """The number of mode switches per seed and the range of the first one's time."""
     text = ', '.join(str(k) for k in row['mode_switches']) or '-'
@@ -148,6 +166,8 @@ def summary_rows(runs, seeds, patients, admittances) -> list[dict]:
                           'below_s_star_fraction', 'slack_fraction'):
                     row[k] = [r[k] for r in ok]
                 row['would_stop'] = sum(r['would_stop'] for r in ok)
+                row['would_stop_after_start'] = sum(r['first_stop_after_start_s'] is not None for r in ok)
+                row['first_stop_after_start_s'] = [r['first_stop_after_start_s'] for r in ok]
                 row['mode_switches'] = [len(r['mode_switches_s']) for r in ok]
                 row['first_switch_s'] = [r['mode_switches_s'][0] if r['mode_switches_s'] else None for r in ok]
                 rows.append(row)
@@ -215,14 +235,15 @@ def markdown(runs, seeds, patients, admittances, models: dict, meta: dict, dev=(
          'mean active / passive, calibrated (mm) | cuff force RMS nominal / calibrated (N) | '
          'S_index min nominal / calibrated | time below S* nominal / calibrated (%) | '
          'a cable slack nominal / calibrated (% of time) | would stop (seeds) nominal / calibrated | '
-         'mode switches per seed: nominal / calibrated |', '|' + ' --- |' * 12]
+         f'after the first {START_S:g} s: would stop (seeds), first at (s), nominal / calibrated | '
+         'mode switches per seed: nominal / calibrated |', '|' + ' --- |' * 13]
     rows = summary_rows(runs, seeds, patients, admittances)
     by = {(r['patient'], r['admittance'], r['model']): r for r in rows}
     for p in patients:
         for a in admittances:
             n, c = by[(p, a, 'nominal')], by[(p, a, 'calibrated')]
             if not n['seeds'] and not c['seeds']:
-                L.append(f'| {p} | {a} | FAILED |' + ' |' * 9)
+                L.append(f'| {p} | {a} | FAILED |' + ' |' * 10)
                 continue
             sw = ' / '.join(_switches(r) for r in (n, c))
             L.append(f"| {p} | {a} | {_ms(n['rmse_mm'])} | {_ms(c['rmse_mm'])} | {_ms(n['active_mean_mm'])} / "
@@ -231,7 +252,8 @@ def markdown(runs, seeds, patients, admittances, models: dict, meta: dict, dev=(
                      f"{_ms(n['s_index_min'], '.4f')} / {_ms(c['s_index_min'], '.4f')} | "
                      f"{_pct(n['below_s_star_fraction'])} / {_pct(c['below_s_star_fraction'])} | "
                      f"{_pct(n['slack_fraction'])} / {_pct(c['slack_fraction'])} | "
-                     f"{n['would_stop']}/{len(n['seeds'])} / {c['would_stop']}/{len(c['seeds'])} | {sw} |")
+                     f"{n['would_stop']}/{len(n['seeds'])} / {c['would_stop']}/{len(c['seeds'])} | "
+                     f"{_after_start(n)} / {_after_start(c)} | {sw} |")
     L += ['', f'Counted over the {len(seeds)} seeds (RMSE against X_d; "paper order": small > medium > large):', '',
           '| patient | model | paper order | reversed order | every admittance below none | variable below none | '
           'variable below the best fixed | variable: active mean below passive | best admittance per seed | '

@@ -29,6 +29,9 @@ def test_every_run_is_there_and_ok(study):
         assert r['rmse_mm'] > 0 and 9.9 < r['force_rms_N'] < 10.1        # the 10 N stand-in in the cuff
         assert isinstance(r['would_stop'], bool)
         assert 0.0 <= r['below_s_star_fraction'] <= 1.0 and 0.0 <= r['slack_fraction'] <= 1.0
+        assert len(r['slack_fraction_per_cable']) == 4
+        assert r['would_stop'] == (r['first_stop_s'] is not None)      # the same causes as run_metrics
+        assert r['first_stop_after_start_s'] is None or r['first_stop_after_start_s'] >= comparison.START_S
 
 
 def test_the_calibrated_model_changes_the_runs(study):
