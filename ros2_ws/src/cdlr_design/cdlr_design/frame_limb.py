@@ -18,8 +18,7 @@ import numpy as np
 
 from cdlr_model.config import RobotConfig
 
-from . import optimize
-from .frame import LIMB_FLOOR, FrameEvaluator, FrameSpace, LimbLoad, Task
+from .frame import LIMB_FLOOR, FrameSpace, LimbLoad, Task
 
 
 def split_limb_length(length: float, l_thigh: float, l_calf: float) -> tuple[float, float]:
@@ -46,20 +45,10 @@ def limb_load(task: Task, config: RobotConfig, floor: float = LIMB_FLOOR) -> Lim
                     floor=float(floor), params=params)
 
 
-def optimise_frame(space: FrameSpace, task: Task, limb: LimbLoad, objective: str = 'limb_s_min', *,
-                   optimizers=('pso', 'de'), seed: int = 0, penalty: float | None = None,
-                   elastic_sign: str | None = None, constants='fixed', pso_kwargs=None, de_kwargs=None) -> dict:
+def optimise_frame(space: FrameSpace, task: Task, limb: LimbLoad, objective: str = 'limb_s_min', **kw) -> dict:
     """frame_study.optimise_frame with the limb given to the evaluator (the same returned dict)."""
-    ev = FrameEvaluator(space.base, task.points, task.speeds, elastic_sign=elastic_sign, constants=constants,
-                        limb=limb)
-    fun = lambda X: ev.objective(objective, space.pulleys(X), penalty)  # noqa: E731
-    results = {}
-    for name in optimizers:
-        kw = (pso_kwargs if name == 'pso' else de_kwargs) or {}
-        results[name] = optimize.run(name, fun, space.bounds, seed=seed, **kw)
-    x0 = space.vector()
-    return dict(evaluator=ev, fun=fun, results=results, base_vector=x0, base_objective=float(fun(x0[None])[0]),
-                best=np.asarray(results[optimizers[0]].best))
+    from .frame_study import optimise_frame as optimise
+    return optimise(space, task, objective, limb=limb, **kw)
 
 
 def limb_summary(config: RobotConfig, task: Task, limb: LimbLoad, elastic_sign: str | None = None,

@@ -50,9 +50,11 @@ def library_summary(config: RobotConfig, task: Task, elastic_sign: str | None = 
 
 def optimise_frame(space: FrameSpace, task: Task, objective: str = 's_min', *, optimizers=('pso', 'de'),
                    seed: int = 0, penalty: float | None = None, elastic_sign: str | None = None,
-                   constants='fixed', pso_kwargs=None, de_kwargs=None) -> dict:
-    """Run the optimiser(s); returns results, the evaluator and the best design (the first optimizer's)."""
-    ev = FrameEvaluator(space.base, task.points, task.speeds, elastic_sign=elastic_sign, constants=constants)
+                   constants='fixed', pso_kwargs=None, de_kwargs=None, limb=None) -> dict:
+    """Run the optimiser(s); returns results, the evaluator and the best design (the first optimizer's).
+    limb: a frame.LimbLoad for the limb objectives (frame_limb)."""
+    ev = FrameEvaluator(space.base, task.points, task.speeds, elastic_sign=elastic_sign, constants=constants,
+                        limb=limb)
     fun = lambda X: ev.objective(objective, space.pulleys(X), penalty)  # noqa: E731
     results = {}
     for name in optimizers:

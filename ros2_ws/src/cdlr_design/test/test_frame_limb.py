@@ -24,14 +24,18 @@ def _library_floor(cfg, task, limb):
                             t_min=min(limb.floor, cfg.tension_min))
 
 
-@pytest.mark.parametrize('t_max, hip, length', [(500.0, (0.25, 0.84, 1.2), None), (500.0, (0.25, 1.1, 1.1), 0.7),
-                                                (25.0, (0.25, 0.84, 1.2), None), (14.0, (0.1, 0.7, 1.2), None)])
-def test_highest_floor_equals_limb_statics_pose_by_pose(t_max, hip, length):
+def _limb_case(t_max, hip, length):
+    """The robot with that T_max, E1 for the limb (30 points), its load at the 15 N floor, the design space."""
     base = default_config().with_changes(**{'tension.max': t_max})
     thigh, calf = (0.42327, 0.39681) if length is None else frame_limb.split_limb_length(length, 0.42327, 0.39681)
     task = frame.e1_task(30, hip=hip, l_thigh=thigh, l_calf=calf)
-    limb = frame_limb.limb_load(task, base, min(15.0, t_max))
-    space = frame.FrameSpace(base, move_xy=True)
+    return base, task, frame_limb.limb_load(task, base, min(15.0, t_max)), frame.FrameSpace(base, move_xy=True)
+
+
+@pytest.mark.parametrize('t_max, hip, length', [(500.0, (0.25, 0.84, 1.2), None), (500.0, (0.25, 1.1, 1.1), 0.7),
+                                                (25.0, (0.25, 0.84, 1.2), None), (14.0, (0.1, 0.7, 1.2), None)])
+def test_highest_floor_equals_limb_statics_pose_by_pose(t_max, hip, length):
+    base, task, limb, space = _limb_case(t_max, hip, length)
     b = space.bounds
     X = np.vstack([space.vector()[None], RNG.uniform(b[:, 0], b[:, 1], (4, space.dim))])
     ev = frame.FrameEvaluator(base, task.points, task.speeds, limb=limb)
@@ -108,11 +112,7 @@ def test_optimiser_raises_the_worst_highest_floor_from_the_default_heights():
 def test_limb_s_min_equals_safety_evaluator_on_the_limb_plan_pose_by_pose(t_max, hip, length, constants):
     """The plan over designs x poses is limb_tensions_at design by design; S_struc of its tensions is
     SafetyEvaluator.evaluate's at the same tensions with the evaluator's constants; the objective."""
-    base = default_config().with_changes(**{'tension.max': t_max})
-    thigh, calf = (0.42327, 0.39681) if length is None else frame_limb.split_limb_length(length, 0.42327, 0.39681)
-    task = frame.e1_task(30, hip=hip, l_thigh=thigh, l_calf=calf)
-    limb = frame_limb.limb_load(task, base, min(15.0, t_max))
-    space = frame.FrameSpace(base, move_xy=True)
+    base, task, limb, space = _limb_case(t_max, hip, length)
     b = space.bounds
     X = np.vstack([space.vector()[None], RNG.uniform(b[:, 0], b[:, 1], (3, space.dim))])
     ev = frame.FrameEvaluator(base, task.points, task.speeds, limb=limb, constants=constants)
