@@ -791,17 +791,14 @@ class FsmvaController:
         if d.state == READY:
             self.start_check = None            # E1 starts now: its reference time 0 is this sample
             return None
-        ramp = self.start_ramp
-        T_ref = ramp.reference(t) if ramp is not None and ramp.t0 is not None else tens
-        st = self._start_status(t, P0, np.asarray(T_ref, dtype=float), 'start_failed' if d.failed else 'pretension')
-        self.last_status = st
         if d.failed:
-            self.last_command = None
-            return None, st
-        cmd = Command(stamp=t, torque=ramp.torque(t, tens), velocity_reference=None, angle_reference=theta.copy(),
+            self.last_command, self.last_status = None, self._start_status(t, P0, tens, 'start_failed')
+            return None, self.last_status
+        torque = self.start_ramp.torque(t, tens)
+        cmd = Command(stamp=t, torque=torque, velocity_reference=None, angle_reference=theta.copy(),
                       servo_velocity_gain=self.servo_velocity_gain)
-        st.T_ff = ramp.reference(t)
-        self.last_command = cmd
+        st = self._start_status(t, P0, self.start_ramp.reference(t), 'pretension')
+        self.last_command, self.last_status = cmd, st
         return cmd, st
 
     def _start_status(self, t: float, P0: np.ndarray, T_ref: np.ndarray, mode: str) -> Status:
