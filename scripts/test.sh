@@ -1,17 +1,17 @@
 #!/usr/bin/env bash
 # The test command: set up (idempotent), build, run every test.
 # Extra arguments go to pytest, e.g. `bash scripts/test.sh -k statics -x`.
-# The suite runs on one pytest-xdist worker per core (at most 8; CDLR_TEST_WORKERS=N to choose,
-# 0 for a single process): the DDS tests reserve their own domains, and a graph test keeps only
-# 0.8-1.4 of two cores busy (discovery, the lockstep hand-over), so two run side by side
-# (docs/testing.md#time).
+# The suite runs on two pytest-xdist workers per core (at most 8; CDLR_TEST_WORKERS=N to choose,
+# 0 for a single process): the DDS tests reserve their own domains, and a graph test keeps about
+# one core busy at most (discovery, the lockstep hand-over between processes wait on each other),
+# so one worker per core left the machine half idle (docs/testing.md#time).
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 bash "$ROOT/scripts/bootstrap.sh"
 # shellcheck disable=SC1091
 . "$ROOT/scripts/env.sh"
 cd "$ROOT"
-workers="${CDLR_TEST_WORKERS:-$(n=$(nproc); echo $((n > 8 ? 8 : n)))}"
+workers="${CDLR_TEST_WORKERS:-$(n=$((2 * $(nproc))); echo $((n > 8 ? 8 : n)))}"
 if [ "$workers" -gt 0 ]; then
   exec python -m pytest -n "$workers" --dist loadscope "$@"
 fi
