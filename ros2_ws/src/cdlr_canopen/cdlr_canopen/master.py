@@ -441,8 +441,11 @@ class CanopenBackend(HardwareBackend):
     def _collect(self, sent: float) -> None:
         """Wait for the TPDOs of the SYNC sent at `sent`, decode them, count the missing ones."""
         deadline = sent + self.timing.tpdo_wait
+        # a node already lost (no TPDO or heartbeat) is not waited for: each period would otherwise wait the
+        # whole tpdo_wait, braked, until the reset (a lockstep graph crawled at one period per tpdo_wait)
+        awaited = self._awaited_cobs()
         with self._lock:
-            while not all(self._arrivals.get(c, (0.0,))[0] >= sent for c in self._expected):
+            while not all(self._arrivals.get(c, (0.0,))[0] >= sent for c in awaited):
                 left = deadline - time.monotonic()
                 if left <= 0 or not self._lock.wait(left):
                     break
@@ -459,6 +462,13 @@ class CanopenBackend(HardwareBackend):
             cells.update(fresh.get(pdo_map.cob_id, {}))
         self._reading = self._decode(raw, cells)
         self._check_states(raw)
+
+    def _awaited_cobs(self) -> list[int]:
+        lost = {f.node for f in self.faults() if f.reason in ('heartbeat_lost', 'pdo_timeout')}
+        if not lost:
+            return self._expected
+        skip = {m.cob_id for n in self.nodes if n.id in lost for m in n.tpdo.map.values()}
+        return [c for c in self._expected if c not in skip]
 
     def _count_misses(self, fresh: dict) -> None:
         for node in self.nodes:

@@ -194,6 +194,12 @@ def test_a_tpdo_that_stops_arriving_brakes_after_the_miss_limit(bus_pair):
     fault = next(f for f in master.faults() if f.reason == 'pdo_timeout')
     assert fault.node == 1 and fault.code in (0x181, 0x281)
     assert seconds < (TIMING.pdo_miss_limit + 1) * (TIMING.tpdo_wait + 0.02), seconds
+    # braked, the master keeps stepping without waiting for the lost node (it waited tpdo_wait each period)
+    t0 = time.monotonic()
+    for _ in range(5):
+        master.step(hold)
+    assert time.monotonic() - t0 < 2 * TIMING.tpdo_wait, time.monotonic() - t0
+    assert master.read().tensions is not None       # the load-cell node still answers
     sim.muted_tpdos.clear()
     assert master.reset() and master.release()
 
