@@ -168,6 +168,13 @@ def _stop_on_signals(stop: threading.Event, log) -> None:
     signal.signal(signal.SIGTERM, on_signal)
 
 
+def selection(argv) -> tuple:
+    """(TopicFilter, recorder node name) of a `record` command line: which topics that recorder takes."""
+    from .recorder import TopicFilter
+    args = build_parser().parse_args(list(argv))
+    return TopicFilter(_recorder_options(args)), args.node_name
+
+
 def _recorder_options(args):
     from .recorder import RecorderOptions
     return RecorderOptions(

@@ -23,7 +23,7 @@ from cdlr_bag import transport
 
 from .compose import COMPOSABLE, COMPOSED, compose_arg, compose_commands
 from .monitor import SessionMonitor, print_summary, write_summary
-from .nodes import start_order
+from .nodes import NODES, start_order
 from .processes import ProcessGroup
 from .session import (
     LaunchError,
@@ -167,12 +167,6 @@ def checked_session(args) -> tuple[dict, dict]:
         graph['record'] = args.record
     apply_overrides(params, args.set)
     check_session(graph, params, 'session ' + args.session)
-    if getattr(args, 'compose', None) and graph['record']:
-        # the recorder subscribes to each topic as it discovers it; the composed nodes' topics appear all at
-        # once with the driver, which may step before the recorder has the controller's (measured: 2812 of
-        # 3001 samples in a bag)
-        raise LaunchError('--compose with a recording (--record or graph.record) is not supported: the bag '
-                          'could miss the first samples; record without --compose')
     # the monitor subscribes to the truth; a recorder to everything
     prepare_driver(graph, params, sensor_monitors=int(bool(graph['record'])),
                    truth_monitors=1 + int(bool(graph['record'])))
@@ -217,6 +211,13 @@ def run_graph(graph: dict, params: dict, quiet: bool = False, series: str | None
             def monitor_ready():
                 monitor.wait_for_publishers(graph['nodes'], float(graph['startup_timeout']),
                                             check=lambda: supervise_startup(procs))
+                if compose and RECORDER in procs.children:
+                    # composed, the driver's and its peers' topics appear at once: the recorder, which
+                    # subscribes as it discovers them, has them all before the driver steps (without
+                    # this: 2812 of 3001 samples of the controller's topics in a bag)
+                    session_nodes = [NODES[k].node_name for k in graph['nodes']]
+                    monitor.wait_for_recorder(dict(commands)[RECORDER][1:], session_nodes,
+                                              float(graph['startup_timeout']), check=lambda: supervise_startup(procs))
                 monitor.subscribe_truth()       # the lockstep driver steps once its truth has its monitors
 
             for name, cmd in commands:

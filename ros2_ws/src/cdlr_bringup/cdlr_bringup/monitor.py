@@ -150,6 +150,33 @@ class SessionMonitor:
         missing = [t for t in want if self.node.count_publishers(t) == 0]
         raise LaunchError(f'publishers of {missing} did not appear within {timeout:.0f} s')
 
+    def wait_for_recorder(self, record_argv, node_names, timeout: float,
+                          check: Callable[[], None] = lambda: None) -> None:
+        """Until the recorder of `record_argv` (its command line) subscribes to every topic it selects that
+        a node of `node_names` publishes, the driver's among them.
+
+        For composed nodes: their topics appear at once, and the recorder subscribes as its discovery polls
+        find them (every 0.1 s); the lockstep driver waits only for its own streams' subscribers. Called
+        before the monitor's truth subscription, which the driver also waits for."""
+        from cdlr_bag.record_cli import selection
+        topic_filter, recorder = selection(record_argv)
+        names = set(node_names)
+        deadline = time.monotonic() + timeout
+        pending = ['(the driver\'s streams)']
+        while time.monotonic() < deadline:
+            check()
+            pending = [] if self.node.count_publishers(self.rc.ENCODERS) else ['(the driver\'s streams)']
+            for topic, types in self.node.get_topic_names_and_types():
+                if not (topic_filter.take(topic, types) and
+                        any(i.node_name in names for i in self.node.get_publishers_info_by_topic(topic))):
+                    continue
+                if not any(i.node_name == recorder for i in self.node.get_subscriptions_info_by_topic(topic)):
+                    pending.append(topic)
+            if not pending:
+                return
+            time.sleep(0.02)
+        raise LaunchError(f'the recorder did not subscribe to {pending} within {timeout:.0f} s')
+
     def save_series(self, path: str) -> None:
         """The collected time series as a NumPy .npz (t in s, positions in m)."""
         stamps = sorted(set(self.truth) & set(self.reference))

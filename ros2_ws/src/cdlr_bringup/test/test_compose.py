@@ -58,24 +58,35 @@ def _summary(domain_id, tmp_path, name, *args):
 @pytest.mark.integration
 @pytest.mark.timeout(400)
 @pytest.mark.parametrize('session,variants', [
+    # composed and recorded: the bag holds every sample (the launcher waits for the recorder to subscribe
+    # to the composed nodes' topics, which appear at once, before the driver steps)
     (('e1_variable.yaml', '--duration', '1.5'),
-     {'--compose': {compose.COMPOSED: 0, 'viz': 0},
-      '--compose=controller,driver': {'supervisor': 0, compose.COMPOSED: 0, 'viz': 0}}),
+     {('--compose', '--record', 'BAG'): {'recorder': 0, compose.COMPOSED: 0, 'viz': 0},
+      ('--compose=controller,driver',): {'supervisor': 0, compose.COMPOSED: 0, 'viz': 0}}),
     # the prosthetic limb moved from hanging, without the start (the controller's pretension, the supervisor's
     # arming): S_index stops it at once (e-stop, brake, the stop reason)
     (('e1_variable.yaml', '--duration', '0.5', '--preset', 'realistic', '--set', 'cdlr_fsmva.limb_start=false',
       '--set', 'cdlr_safety_supervisor.start_pretension=0.0', '--set', 'cdlr_driver.index_arm_tension=0.0'),
-     {'--compose': {compose.COMPOSED: 0, 'viz': 0}}),
+     {('--compose',): {compose.COMPOSED: 0, 'viz': 0}}),
 ])
 def test_composed_gives_the_summary_of_separate_processes(domain_id, tmp_path, session, variants):
     codes, separate = _summary(domain_id, tmp_path, 'separate', *session)
     assert codes == {'supervisor': 0, 'controller': 0, 'viz': 0, 'driver': 0}
-    assert separate['samples'] == round(float(session[2]) * 1000) + 1
+    samples = round(float(session[2]) * 1000) + 1
+    assert separate['samples'] == samples
     assert separate['estop'] == ('realistic' in session)
-    for i, (option, expected_codes) in enumerate(variants.items()):
-        composed_codes, composed = _summary(domain_id, tmp_path, f'composed{i}', *session, option)
-        assert composed_codes == expected_codes, option
-        assert composed == separate, option
+    for i, (options, expected_codes) in enumerate(variants.items()):
+        bag = str(tmp_path / f'bag{i}')
+        composed_codes, composed = _summary(domain_id, tmp_path, f'composed{i}', *session,
+                                            *[bag if o == 'BAG' else o for o in options])
+        assert composed_codes == expected_codes, options
+        assert composed == separate, options
+        if 'BAG' in options:
+            from cdlr_bag.reader import BagReader
+            counts = {name: t.message_count for name, t in BagReader(bag).topics.items()}
+            for topic in ('/cdlr/encoders', '/cdlr/tensions', '/cdlr/motor_command', '/cdlr/reference',
+                          '/cdlr/commanded_position', '/cdlr/safety/index', '/cdlr/sim/true_position'):
+                assert counts.get(topic) == samples, (topic, counts)
 
 
 @pytest.mark.integration
@@ -88,11 +99,3 @@ def test_a_composed_node_refusing_its_parameters_stops_the_graph(domain_id):
     assert r.returncode == 1, r.stderr
     assert f"node '{compose.COMPOSED}'" in r.stderr and 'waypoints.csv' in r.stderr, r.stderr
     assert 'Traceback' not in r.stderr + r.stdout
-
-
-def test_compose_with_a_recording_is_refused_before_anything_starts(tmp_path):
-    """The recorder subscribes to topics as it discovers them: composed, the driver could step first."""
-    from cdlr_bringup import launcher
-    from cdlr_bringup.session import LaunchError
-    with pytest.raises(LaunchError, match='--compose with a recording'):
-        launcher.run(['e1_variable.yaml', '--compose', '--record', str(tmp_path / 'bag')])
