@@ -1,6 +1,6 @@
 """``experiments``: run the reference experiments through the real graph, analyse the bags, report.
 
-    experiments run [NAME ...|all|e1|e2] --out DIR [--duration-scale F] [--quick] [--jobs 1|2]
+    experiments run [NAME ...|all|e1|e2] --out DIR [--duration-scale F] [--quick] [--jobs 1|2] [--separate]
     experiments analyze BAG_DIR [--experiment e1|e2] [--json F] [--report DIR]
     experiments report DIR [--reanalyze]   # (re)write the reports from DIR/metrics/*.json and the bags
     experiments list
@@ -103,9 +103,10 @@ class _Progress:
 
 class Run:
     def __init__(self, exp: catalog.Experiment, out: str, duration: float, domain_id: int,
-                 extra_sets: tuple = LOCKSTEP_SETS, preset: str | None = 'ideal'):
+                 extra_sets: tuple = LOCKSTEP_SETS, preset: str | None = 'ideal', compose: bool = True):
         self.exp, self.out, self.duration, self.domain_id = exp, out, duration, domain_id
         self.preset = preset
+        self.compose = compose
         self.extra_sets = tuple(extra_sets)
         self.bag = os.path.join(out, 'bags', exp.name)
         self.log = os.path.join(out, 'logs', exp.name + '.log')
@@ -121,6 +122,8 @@ class Run:
                '--summary-json', os.path.join(self.out, 'logs', self.exp.name + '.summary.json')]
         if self.preset:
             cmd += ['--preset', self.preset]
+        if self.compose:    # lockstep: the same bag as separate processes (test_compose.py), one process is faster
+            cmd += ['--compose']
         for s in (*self.extra_sets, *self.exp.sets):
             cmd += ['--set', s]
         return cmd
@@ -180,8 +183,11 @@ def _domain_ids(n):
 
 def run_experiments(exps, out: str, duration_scale: float = 1.0, quick: bool = False, jobs: int = 1,
                     report: bool = True, stream=sys.stdout, durations: dict | None = None,
-                    strict_timeouts: bool = False, preset: str | None = 'ideal') -> list[Run]:
+                    strict_timeouts: bool = False, preset: str | None = 'ideal', compose: bool = True) -> list[Run]:
     """Run, analyse and report; returns the Run objects (status, metrics, error).
+
+    compose: supervisor, controller and driver in one process (`graph --compose`; lockstep gives the same
+    results as separate processes, docs/sessions.md); False: each its own process.
 
     preset: the true robot and patient of every run (cdlr_sim.presets; default ideal: the catalog
     reproduces the papers' set-ups as documented in docs/experiments.md; None: each session's own).
@@ -195,7 +201,8 @@ def run_experiments(exps, out: str, duration_scale: float = 1.0, quick: bool = F
             dur = min(dur, QUICK_DURATION[exp.kind])
         if durations and exp.name in durations:
             dur = durations[exp.name]
-        runs.append(Run(exp, out, dur, dom, () if strict_timeouts else LOCKSTEP_SETS, preset=preset))
+        runs.append(Run(exp, out, dur, dom, () if strict_timeouts else LOCKSTEP_SETS, preset=preset,
+                        compose=compose))
     jobs = max(1, min(2, jobs))
     pending = list(runs)
     active: list = []
@@ -247,7 +254,8 @@ def _cmd_run(args) -> int:
         print(f'experiments: {exc.args[0]}', file=sys.stderr)
         return 2
     runs = run_experiments(exps, args.out, args.duration_scale, args.quick, args.jobs, report=not args.no_report,
-                           strict_timeouts=args.strict_timeouts, preset=args.preset or None)
+                           strict_timeouts=args.strict_timeouts, preset=args.preset or None,
+                           compose=not args.separate)
     failed = [r for r in runs if r.status != 'done']
     for r in failed:
         print(f'FAILED {r.exp.name}: {r.error}', file=sys.stderr)
@@ -301,6 +309,9 @@ def main(argv=None) -> int:
                    help="true robot and patient of every run (docs/fidelity.md; default ideal, '' = each session's)")
     p.add_argument('--strict-timeouts', action='store_true',
                    help='keep the wall-clock watchdog defaults (sensor_timeout 0.1 s, lockstep_wait_timeout 0.5 s)')
+    p.add_argument('--separate', action='store_true',
+                   help='each node its own process (default: supervisor, controller and driver composed in one, '
+                        'the same results in lockstep: docs/sessions.md)')
     p.set_defaults(func=_cmd_run)
     p = sub.add_parser('analyze', help='metrics of any recorded bag (same code path as run)')
     p.add_argument('bag', help='bag directory (metadata.yaml + .mcap) or .mcap file')
