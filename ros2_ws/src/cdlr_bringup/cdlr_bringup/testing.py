@@ -17,6 +17,7 @@ executables are resolved the way `ros2 run` resolves them.
 from __future__ import annotations
 
 import os
+import sys
 import tempfile
 import time
 from contextlib import contextmanager
@@ -111,11 +112,18 @@ class GraphRun:
     the driver starts stepping only when the probe is subscribed too, so nothing
     published is missed. A node that exits while the graph starts raises
     AssertionError with its output.
+
+    compose: supervisor, controller and driver (those of `nodes`) in one process (cdlr_bringup.compose),
+    for lockstep tests of a result that do not need process isolation: the same messages, less CPU.
+    `procs[key]` is then that one process under each of their keys (killing one kills all three).
     """
 
     def __init__(self, domain_id: int, session: str, overrides: dict | None = None, topics: dict | None = None,
-                 nodes=CORE_NODES, latched_topics: dict | None = None, preset: str | None = 'ideal'):
+                 nodes=CORE_NODES, latched_topics: dict | None = None, preset: str | None = 'ideal',
+                 compose: bool = False):
+        from .compose import composable
         self.domain_id = domain_id
+        self.composed = composable(nodes) if compose else []
         # tests check the software: the ideal robot unless a test asks for another preset (None: the session's)
         self.graph_options, params = load_session(session_path(session), preset=preset)
         for node, values in (overrides or {}).items():
@@ -124,8 +132,11 @@ class GraphRun:
         self.graph_options['nodes'] = list(nodes)
         self.graph_options['duration'] = 0.0     # the driver's own `duration` parameter decides
         probe_sensors = rc.ENCODERS in self.topics and rc.TENSIONS in self.topics
+        # a composed driver is built with its peers: the probe's truth subscription, made once it sees every
+        # publisher it listens to, is what lets it step
+        self._truth_gate = 'driver' in self.composed
         prepare_driver(self.graph_options, params, sensor_monitors=int(probe_sensors),
-                       truth_monitors=int(rc.TRUE_POSITION in self.topics))
+                       truth_monitors=int(rc.TRUE_POSITION in self.topics or self._truth_gate))
         self.params = params
         self.latched_topics = dict(latched_topics or {})
         self.node_keys = tuple(nodes)
@@ -152,7 +163,8 @@ class GraphRun:
         # deep queue: the probe must not drop samples while the test thread is busy
         deep = QoSProfile(depth=20000, reliability=ReliabilityPolicy.RELIABLE)
         for topic, typ in self.topics.items():
-            self.probe.create_subscription(typ, topic, self._collector(topic), deep)
+            if not (self._truth_gate and topic == rc.TRUE_POSITION):
+                self.probe.create_subscription(typ, topic, self._collector(topic), deep)
         for topic, typ in self.latched_topics.items():
             self.probe.create_subscription(typ, topic, self._collector(topic), rc.LATCHED_QOS)
         pfile = os.path.join(self.workdir, 'params.yaml')
@@ -161,6 +173,10 @@ class GraphRun:
         driver_topics = {rc.ENCODERS, rc.TENSIONS, rc.OPTICAL_POSITION, rc.TRUE_POSITION,
                          rc.BRAKE, rc.DRIVER_DIAGNOSTICS, rc.DRIVER_RUN_ENDED, rc.CLOCK, rc.LEG}
         for spec in start_order(self.node_keys):
+            if spec.key in self.composed:
+                if spec.key == self.composed[-1]:      # where the last of them (the driver) starts
+                    self._start_composed(pfile, deep)
+                continue
             if spec.key == 'driver':
                 # the driver starts stepping at once: first let the probe see every other publisher
                 others = [t for t in self.messages if t not in driver_topics]
@@ -171,6 +187,21 @@ class GraphRun:
             self.procs[spec.key] = NodeProcess(spec.package, spec.executable, self.domain_id,
                                                args=['--ros-args', '--params-file', pfile],
                                                workdir=self.workdir, name=spec.key)
+
+    def _start_composed(self, pfile: str, qos) -> None:
+        cmd = [sys.executable, '-m', 'cdlr_bringup.compose', *self.composed, '--ros-args', '--params-file', pfile]
+        proc = ChildProcess('composed', cmd, env=ros_env(self.domain_id),
+                            log_path=os.path.join(self.workdir, 'composed.log'))
+        for key in self.composed:
+            self.procs[key] = proc
+        if not self._truth_gate:
+            return
+        if not self.spin_until(lambda: self._check_alive() and
+                               all(self.probe.count_publishers(t) > 0 for t in self.messages), 30.0):
+            raise AssertionError(f'publishers of {list(self.messages)} did not appear\n{self.logs()}')
+        from geometry_msgs.msg import PointStamped
+        collect = self._collector(rc.TRUE_POSITION) if rc.TRUE_POSITION in self.topics else (lambda m: None)
+        self.probe.create_subscription(PointStamped, rc.TRUE_POSITION, collect, qos)
 
     def _check_alive(self) -> bool:
         dead = [p for p in self.procs.values() if not p.alive()]
@@ -253,13 +284,18 @@ class GraphRun:
         return future.result()
 
     def logs(self) -> str:
-        return '\n'.join(f'--- {k} ---\n{p.output()[-4000:]}' for k, p in self.procs.items())
+        unique = {id(p): (k, p) for k, p in reversed(list(self.procs.items()))}     # a composed process once
+        return '\n'.join(f'--- {k} ---\n{p.output()[-4000:]}' for k, p in reversed(list(unique.values())))
 
     def stop(self) -> dict:
         """SIGINT every node (reverse start order); returns their exit codes (also in exit_codes)."""
+        stopped = {}
         for key in reversed(list(self.procs)):
             if key not in self.exit_codes:
-                self.exit_codes[key] = self.procs[key].stop()
+                proc = self.procs[key]
+                if id(proc) not in stopped:
+                    stopped[id(proc)] = proc.stop()
+                self.exit_codes[key] = stopped[id(proc)]
         return dict(self.exit_codes)
 
     def __exit__(self, *exc):

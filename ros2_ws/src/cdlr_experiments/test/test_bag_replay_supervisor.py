@@ -53,7 +53,7 @@ def test_replayed_sensors_reproduce_index_and_estop(tmp_path, domain_id):
     bag = str(tmp_path / 'session')
     rec_domain = domain_id
     cmd = [resolve_executable('cdlr_bringup', 'graph'), os.path.join(session_dir(), 'e1_variable.yaml'), '--quiet',
-           '--preset', 'ideal',
+           '--preset', 'ideal', '--compose',       # the recording's graph in one process: its sensors are replayed
            '--duration', '4.0', '--record', bag,
            '--set', 'cdlr_fsmva.trajectory=waypoints', '--set', f"cdlr_fsmva.trajectory_params='{TOWARD_WALL}'",
            '--set', 'cdlr_fsmva.admittance.mode=none']

@@ -1,4 +1,5 @@
-"""Closed loop over real DDS: driver, FSMVA controller and supervisor as separate processes.
+"""Closed loop over real DDS: driver, FSMVA controller and supervisor, composed in one process for the
+full E1 cycle (a result; lockstep gives the same messages) and both ways for the same-seed check.
 
 Lockstep simulated time with the default sensor noise, quantisation and
 latency switched on. Errors are measured against the simulation truth
@@ -33,7 +34,7 @@ def paired(g, a=rc.TRUE_POSITION, b=rc.REFERENCE):
 def run_e1(domain_id, admittance, duration, timeout=240, **fsmva):
     overrides = {'cdlr_driver': {'duration': duration}, 'cdlr_fsmva': {'admittance.mode': admittance, **fsmva}}
     with GraphRun(domain_id, 'e1_variable.yaml', overrides, topics=TRACKING_TOPICS,
-                  latched_topics={rc.ESTOP: Bool}) as g:
+                  latched_topics={rc.ESTOP: Bool}, compose=True) as g:
         code = g.wait_finished(timeout)
     assert code == 0, g.logs()
     assert all(c == 0 for c in g.exit_codes.values()), (g.exit_codes, g.logs())
@@ -60,11 +61,12 @@ def test_e1_without_admittance_tracks_below_1mm(domain_id, record_property):
 
 @pytest.mark.timeout(300)
 def test_same_seed_gives_bitwise_equal_tensions(domain_id):
+    """Separate processes, then the three composed in one: the same bytes."""
     runs = []
     for i in range(2):
         overrides = {'cdlr_driver': {'duration': 1.5, 'seed': 7}, 'cdlr_fsmva': {'admittance.mode': 'variable'}}
         with GraphRun(domain_id if i == 0 else allocate_domain_id(), 'e1_variable.yaml', overrides,
-                      topics={rc.TENSIONS: JointState, rc.ENCODERS: JointState}) as g:
+                      topics={rc.TENSIONS: JointState, rc.ENCODERS: JointState}, compose=i == 1) as g:
             assert g.wait_finished(200) == 0, g.logs()
         runs.append((np.array([m.effort for m in g.messages[rc.TENSIONS]]),
                      np.array([m.position for m in g.messages[rc.ENCODERS]])))
