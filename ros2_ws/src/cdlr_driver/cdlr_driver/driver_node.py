@@ -145,7 +145,10 @@ PARAMS = [
     rc.Param('fault.drive_node', 1, 'fault injection, canopen virtual: the simulated drive (node id) fault.drive '
              'acts on', lo=1, hi=4, dynamic=True),
     rc.Param('fault.drive', '', 'fault injection, canopen virtual: the simulated drive fault.drive_node stops its '
-             'heartbeat, sends an EMCY (over_current, following_error), refuses to enable or stops its TPDOs',
+             'heartbeat, sends an EMCY (over_current, following_error), refuses to enable or stops its TPDOs '
+             '(pdo_stop); or the master: its bus goes off (bus_off: sends fail, nothing received; the drives '
+             'brake by their own deadlines), or it stops stepping for 2 x canopen.rpdo_timeout (master_stall: '
+             'the driver thread hangs once, the heartbeat runs on; each drive brakes by its RPDO deadline)',
              choices=DRIVE_FAULTS, dynamic=True),
     rc.Param('fault.cable_break', 0, 'fault injection: 1..4 breaks that cable (0 = none)', lo=0, hi=4, dynamic=True),
     rc.Param('fault.tracker_occlusion', False, 'fault injection: no optical tracker messages', dynamic=True),

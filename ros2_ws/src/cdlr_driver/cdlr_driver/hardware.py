@@ -11,6 +11,7 @@ node steps either through apply_period.
 """
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, fields
 from typing import Callable, Sequence
 
@@ -175,7 +176,13 @@ def apply_period(hardware: HardwareBackend, actuation, stop_reason: str):
 
 
 # ---- the CANopen backend in the driver --------------------------------------------------------------
-DRIVE_FAULTS = ('', 'heartbeat_stop', 'over_current', 'following_error', 'refuse_enable', 'pdo_stop')
+DRIVE_FAULTS = ('', 'heartbeat_stop', 'over_current', 'following_error', 'refuse_enable', 'pdo_stop', 'bus_off',
+                'master_stall')
+# fault.drive values that act on the master, not on the drive fault.drive_node: its bus goes off (sends fail,
+# nothing is received: cia402_sim.SwitchableBus), or its thread (the driver's) hangs once for
+# MASTER_STALL_FACTOR x rpdo_timeout while its heartbeat thread runs on (each drive's RPDO deadline brakes it)
+MASTER_FAULTS = ('bus_off', 'master_stall')
+MASTER_STALL_FACTOR = 2.0
 EMCY_CODES = {'over_current': 0x2310, 'following_error': 0x8611}
 
 
@@ -210,18 +217,28 @@ class CanopenHardware(HardwareBackend):
 
     In CSV mode a command without a velocity reference is sent with the last measured velocity as its
     reference (the drive's velocity loop then adds ~nothing: torque mode on a CSV drive).
+
+    bus_switch: the master's bus as a cia402_sim.SwitchableBus (interface virtual), for fault.drive bus_off.
+    The first fault.drive injection is timed (wall, time.monotonic, as HardwareFault.wall_time and the
+    simulated drives' brakes): when all four simulated drums were braked after it and the first hardware
+    fault, looked for once a period only after an injection and only until found (report()).
     """
 
     name = 'cdlr_canopen'
 
-    def __init__(self, backend, simulation=None):
+    def __init__(self, backend, simulation=None, bus_switch=None):
         self.backend = backend
         self.simulation = simulation
+        self.bus_switch = bus_switch
         self.robot = simulation.robot if simulation is not None else None
         self.external_force = np.zeros(3)
         self.csv = backend.mode != 10          # cia402.MODE_CST
         self.drive_node = 1                    # fault.drive_node: the simulated drive fault.drive acts on
         self.started = False                   # brought up once: close() brakes through the bus
+        self.stall = 0.0                       # s the next step hangs (fault.drive master_stall)
+        self.injection: dict | None = None     # the first fault.drive: fault, node, wall_time
+        self.all_braked: float | None = None   # monotonic: every simulated drum braked, once after the injection
+        self.first_fault = None                # the first HardwareFault once after the injection
 
     def start(self) -> None:
         self.backend.start()
@@ -231,14 +248,29 @@ class CanopenHardware(HardwareBackend):
         return self.backend.release(torque)
 
     def step(self, actuation) -> None:
+        if self.stall:                               # fault.drive master_stall: this thread hangs once
+            seconds, self.stall = self.stall, 0.0
+            time.sleep(seconds)
         if self.simulation is not None:
             self.simulation.external_force = np.asarray(self.external_force, dtype=float)
         if actuation is not None and self.csv and actuation.velocity is None:
             actuation = actuation._replace(velocity=self.backend.read().omega)
         syncs = self.simulation.sync_count if self.simulation is not None else 0
         self.backend.step(actuation)
-        if self.simulation is not None:              # the plant has finished the period (truth consistent)
-            self.simulation.wait_for_sync(syncs + 1, timeout=self.backend.timing.tpdo_wait)
+        if self.simulation is not None:
+            if self.bus_switch is None or not self.bus_switch.off:   # bus-off: no SYNC reached the drives
+                # the plant has finished the period (truth consistent)
+                self.simulation.wait_for_sync(syncs + 1, timeout=self.backend.timing.tpdo_wait)
+            if self.injection is not None and (self.all_braked is None or self.first_fault is None):
+                self._note_outcome()
+
+    def _note_outcome(self) -> None:
+        """After an injection: when every simulated drum was braked (cia402_sim), the first hardware fault."""
+        if self.all_braked is None:
+            self.all_braked = self.simulation.all_braked_since()
+        if self.first_fault is None:
+            faults = self.backend.faults()
+            self.first_fault = faults[0] if faults else None
 
     def read(self) -> HardwareReading:
         return self.backend.read()
@@ -257,6 +289,8 @@ class CanopenHardware(HardwareBackend):
         return self.backend.reset()
 
     def close(self) -> None:
+        if self.injection is not None and self.simulation is not None:
+            self._note_outcome()                     # before close() brakes what is not braked yet
         try:
             if self.started:
                 self.backend.close()
@@ -292,18 +326,31 @@ class CanopenHardware(HardwareBackend):
             return
         if name == 'drive_node':
             self.drive_node = int(value)
-        elif value and self.simulation is None:
+            return
+        if value and self.simulation is None:
             raise ValueError(f'fault.drive = {value!r}: needs the simulated drives in this process '
                              '(canopen.interface virtual)')
-        elif value:
+        if not value:
+            return
+        if value == 'bus_off':
+            self.bus_switch.off = True               # the master's sends fail, it hears nothing
+        elif value == 'master_stall':
+            self.stall = MASTER_STALL_FACTOR * self.backend.timing.rpdo_timeout
+        else:
             inject_drive_fault(self.simulation, value, self.drive_node)
+        if self.injection is None:
+            self.injection = {'fault': value, 'node': 0 if value in MASTER_FAULTS else self.drive_node,
+                              'wall_time': time.monotonic()}
 
     def faults_active(self) -> list[str]:
         return [f'{f.reason}@{f.node}' for f in self.backend.faults()]
 
     def report(self) -> dict:
-        """The bus's timing (wall ms): SYNC -> the last TPDO of it, and between SYNCs; the plant's share."""
+        """The bus's timing (wall ms): SYNC -> the last TPDO of it, and between SYNCs; the plant's share; the
+        first fault.drive injection and what followed (wall s, time.monotonic; ms after the injection)."""
         out = {'name': self.name, 'faults': [f._asdict() for f in self.backend.faults()]}
+        if self.injection is not None:
+            out['injection'] = injection_report(self.injection, self.all_braked, self.first_fault)
         series = {'sync_to_last_tpdo_ms': self.backend.latencies, 'sync_interval_ms': self.backend.sync_intervals}
         if self.simulation is not None:
             series['plant_step_ms'] = self.simulation.physics_times
@@ -315,8 +362,22 @@ class CanopenHardware(HardwareBackend):
         return out
 
 
+def injection_report(injection: dict, all_braked: float | None, first_fault) -> dict:
+    """The stats file's record of a fault.drive injection: its wall time, when all four simulated drums were
+    braked and the first hardware fault (None: not seen), each also in ms after the injection (a negative
+    time: already braked before it, e.g. refuse_enable at start-up)."""
+    t0 = injection['wall_time']
+    out = {**injection, 'all_braked_wall_time': all_braked,
+           'to_all_braked_ms': None if all_braked is None else 1e3 * (all_braked - t0), 'first_fault': None}
+    if first_fault is not None:
+        out['first_fault'] = {'reason': first_fault.reason, 'node': first_fault.node,
+                              'wall_time': first_fault.wall_time, 'to_fault_ms': 1e3 * (first_fault.wall_time - t0)}
+    return out
+
+
 def inject_drive_fault(simulation, fault: str, node: int) -> None:
-    """One of DRIVE_FAULTS on simulated drive `node` (cdlr_canopen.cia402_sim.Cia402Simulation)."""
+    """One of DRIVE_FAULTS but MASTER_FAULTS (CanopenHardware's) on simulated drive `node`
+    (cdlr_canopen.cia402_sim.Cia402Simulation)."""
     if fault == 'heartbeat_stop':
         simulation.silence_heartbeat(node)
     elif fault in EMCY_CODES:
@@ -337,18 +398,18 @@ def open_canopen(settings: CanopenSettings, period: float, servo_velocity_gain: 
 
     import can
 
-    from cdlr_canopen.cia402_sim import Cia402Simulation
+    from cdlr_canopen.cia402_sim import Cia402Simulation, SwitchableBus
     from cdlr_canopen.eds import DRIVE_EDS, LOAD_CELL_EDS
     from cdlr_canopen.master import CanopenBackend
 
     timing = settings.timing(period)
     mode = settings.mode if settings.mode != 'auto' else ('csv' if servo_velocity_gain > 0 else 'cst')
-    simulation = None
+    simulation = bus_switch = None
     if settings.interface == 'virtual':
         channel = settings.channel or f'cdlr-driver-{uuid.uuid4().hex[:8]}'
         simulation = Cia402Simulation(can.Bus(interface='virtual', channel=channel), robot,
                                       default_period=period)
-        bus = can.Bus(interface='virtual', channel=channel)
+        bus = bus_switch = SwitchableBus(can.Bus(interface='virtual', channel=channel))    # fault.drive bus_off
     elif settings.interface == 'loopback':
         from cdlr_canopen.loopback_bus import LoopbackBus
         bus = LoopbackBus(settings.port, settings.peer_port)
@@ -356,7 +417,7 @@ def open_canopen(settings: CanopenSettings, period: float, servo_velocity_gain: 
         bus = can.Bus(interface=settings.interface, channel=settings.channel or 'can0')
     backend = CanopenBackend(bus, drive_eds=settings.eds or DRIVE_EDS,
                              load_cell_eds=settings.load_cell_eds or LOAD_CELL_EDS, timing=timing, mode=mode)
-    hardware = CanopenHardware(backend, simulation)
+    hardware = CanopenHardware(backend, simulation, bus_switch)
     try:
         hardware.start()
     except BaseException as exc:

@@ -115,3 +115,25 @@ def test_a_drive_fault_brakes_the_drums_with_its_named_reason(cdlr_graph, fault,
 def test_a_drive_that_refuses_to_enable_keeps_the_drums_braked(cdlr_graph):
     g = _start_graph(cdlr_graph, **{'fault.drive_node': 4, 'fault.drive': 'refuse_enable'})
     _await_reason(g, 'enable_refused', 4)
+
+
+# the session's timing but shorter deadlines: the stall hangs for 2 x rpdo_timeout (10 s at the session's 5 s);
+# the RPDO deadline must exceed period + tpdo_wait (BusTiming)
+BUS_FAULT_TIMING = {'canopen.tpdo_wait': 0.25, 'canopen.heartbeat_timeout': 0.5, 'canopen.rpdo_timeout': 1.0}
+
+
+@pytest.mark.parametrize('fault, first', [('bus_off', 'bus_off'), ('master_stall', 'rpdo_timeout')])
+def test_a_bus_fault_brakes_every_drum_by_the_drives_own_deadlines(cdlr_graph, tmp_path, fault, first):
+    """bus_off: the master names it, the drives brake by their consumer of its heartbeat (0.5 s here);
+    master_stall: each drive brakes by its RPDO deadline (1 s here), the master names rpdo_timeout after."""
+    from cdlr_experiments.canopen_faults import run_fault
+    row = run_fault(cdlr_graph, fault, BUS_FAULT_TIMING, stats_file=str(tmp_path / 'driver_stats.json'),
+                    fault_at=0.5)
+    print(json.dumps(row, indent=1))
+    values = row['diagnostics']
+    assert row['named'] and values['brake'] == 'true' and f"{row['reason']}@" in values['faults_active'], values
+    assert row['first_fault'] == first, row
+    deadline = 1e3 * BUS_FAULT_TIMING['canopen.heartbeat_timeout' if fault == 'bus_off' else 'canopen.rpdo_timeout']
+    # from the injection to the last drive's brake: its own deadline (less the time since its last frame), in
+    # the stall before the driver thread woke (2 x rpdo_timeout)
+    assert row['all_braked'] and 0.5 * deadline < row['to_all_braked_ms'] < 2.0 * deadline, row
