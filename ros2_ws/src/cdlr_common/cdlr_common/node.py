@@ -2,8 +2,10 @@
 from __future__ import annotations
 
 import faulthandler
+import os
 import signal
 import sys
+import threading
 import time
 from typing import Any, Callable
 
@@ -96,22 +98,50 @@ def install_stop_signals() -> dict:
     return stop
 
 
+# wall s that rclpy's teardown (destroy_node, shutdown) may take before the process reports it and exits
+TEARDOWN_HANG = 5.0
+
+
 def shut_down(executor, nodes) -> None:
     """The executor first, then each node (its close(), destroy_node()), last to first; then rclpy.
 
     The executor first: it drops its suspended wait (the entities it holds "in use") while they still
     exist. Left to garbage collection after destroy_node, that wait's exit on destroyed QoS-event handles
-    hung a node's shutdown in CI (rclpy event_handler.__exit__, killed after 20 s).
+    hung a node's shutdown in CI (rclpy event_handler.__exit__, killed after 20 s). Then each node is
+    removed from it: a supervisor once hung in destroy_node (Node.destroy_when_not_in_use) in CI, its node
+    still the executor's. If rclpy's teardown still hangs, after TEARDOWN_HANG s every thread's stack is
+    printed and the process exits 0: the node's work is done, its publishers gone (the close() of each
+    node, which may brake hardware, runs before the limit starts).
     """
     if executor is not None:
         getattr(executor, 'shutdown', lambda timeout_sec=None: True)(timeout_sec=1.0)
+        for node in nodes:
+            try:
+                executor.remove_node(node)
+            except Exception:       # noqa: BLE001 - already removed, or an executor without it
+                pass
     for node in reversed(list(nodes)):
         close = getattr(node, 'close', None)
         if close is not None:
             close()
-        node.destroy_node()
-    if rclpy.ok():
-        rclpy.shutdown()
+    watchdog = threading.Timer(TEARDOWN_HANG, _teardown_hung)
+    watchdog.daemon = True
+    watchdog.start()
+    try:
+        for node in reversed(list(nodes)):
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+    finally:
+        watchdog.cancel()
+
+
+def _teardown_hung() -> None:
+    print(f'WARNING: rclpy teardown (destroy_node, shutdown) not finished after {TEARDOWN_HANG:g} s; the '
+          'stacks of every thread follow, then the process exits 0 (its work is done)', file=sys.stderr, flush=True)
+    faulthandler.dump_traceback(file=sys.stderr, all_threads=True)
+    sys.stderr.flush()
+    os._exit(0)
 
 
 class RateLoop:
