@@ -118,7 +118,7 @@ def test_limb_parameters_are_checked(cfg):
     assert ctrl.params.limb_floor == 18.0
 
 
-def _pretensioned(T, floor=15.0):
+def _pretensioned(T, floor=20.0):
     """Measured tensions after the start: the hanging ones raised to the floor."""
     return np.maximum(T, floor)
 
@@ -132,7 +132,7 @@ def test_the_start_holds_the_reference_in_torque_mode_until_every_cable_is_prete
     np.testing.assert_allclose(st.X_d, P0)
     np.testing.assert_allclose(cmd.torque, ctrl.r * T, rtol=1e-9)   # the ramp starts at the first tensions
     plan = ctrl.start_ramp.plan
-    assert np.min(plan) == pytest.approx(15.0, abs=1e-6)        # the limb distribution at the start pose
+    assert np.min(plan) == pytest.approx(ctrl.params.limb_floor, abs=1e-6)   # the limb distribution at the start
     t, up = 1e-3, _pretensioned(T)
     while True:                                                 # every cable up: ready after the dwell (0.5 s)
         cmd, st = ctrl.step(t, th, om, up)

@@ -9,6 +9,11 @@ from cdlr_control.pretension_start import PretensionStart, PretensionStartParams
 DT = 1e-3
 
 
+def _params(**kw) -> PretensionStartParams:
+    """The check's parameters at a 15 N floor (the cases below are written for it; the default is 20 N)."""
+    return PretensionStartParams(**{'floor': 15.0, **kw})
+
+
 def _run(start, tension_of_t, duration):
     d = None
     for k in range(int(round(duration / DT)) + 1):
@@ -19,7 +24,7 @@ def _run(start, tension_of_t, duration):
 
 
 def test_ready_after_the_dwell_above_floor_minus_margin():
-    start = PretensionStart(PretensionStartParams(floor=15.0, margin=3.0, dwell=0.5, timeout=5.0, filter_time=0.0))
+    start = PretensionStart(_params(floor=15.0, margin=3.0, dwell=0.5, timeout=5.0, filter_time=0.0))
     ramp = lambda t: np.full(4, 5.3 + 10.0 * min(t, 1.0))      # 5.3 N hanging -> 15.3 N over 1 s
     t, d = _run(start, ramp, 5.0)
     # 12 N (floor - margin) is reached at t = 0.67 s, ready 0.5 s later
@@ -29,14 +34,14 @@ def test_ready_after_the_dwell_above_floor_minus_margin():
 
 
 def test_a_dip_restarts_the_dwell():
-    start = PretensionStart(PretensionStartParams(dwell=0.5, filter_time=0.0))
+    start = PretensionStart(_params(dwell=0.5, filter_time=0.0))
     dip = lambda t: np.array([16.0, 16.0, 16.0, 11.0 if 0.3 <= t < 0.31 else 16.0])
     t, d = _run(start, dip, 5.0)
     assert d.state == 'ready' and t == pytest.approx(0.31 + 0.5, abs=2 * DT)
 
 
 def test_timeout_brakes_and_names_the_lowest_cable():
-    start = PretensionStart(PretensionStartParams(timeout=2.0))
+    start = PretensionStart(_params(timeout=2.0))
     t, d = _run(start, lambda t: np.array([14.0, 13.0, 9.5, 14.0]), 3.0)
     assert d.failed and d.reason == 'timeout' and t == pytest.approx(2.0)
     assert 'cable 3 at 9.5 N (filtered)' in d.detail
@@ -46,33 +51,33 @@ def test_noise_around_the_margin_does_not_restart_the_dwell():
     # 13 N measured (a cell reading 2 N low) with 1 N RMS noise: raw samples cross 12 N every few ms
     rng = np.random.default_rng(0)
     noisy = lambda t: 13.0 + rng.normal(0.0, 1.0, 4)
-    t, d = _run(PretensionStart(PretensionStartParams(dwell=0.5)), noisy, 5.0)
+    t, d = _run(PretensionStart(_params(dwell=0.5)), noisy, 5.0)
     assert d.state == 'ready' and t < 1.0
-    t, d = _run(PretensionStart(PretensionStartParams(dwell=0.5, filter_time=0.0)), noisy, 5.0)
+    t, d = _run(PretensionStart(_params(dwell=0.5, filter_time=0.0)), noisy, 5.0)
     assert d.failed and d.reason == 'timeout'
 
 
 def test_over_tension_brakes_at_once():
-    start = PretensionStart(PretensionStartParams(t_max=100.0))
+    start = PretensionStart(_params(t_max=100.0))
     t, d = _run(start, lambda t: np.array([10.0, 10.0, 150.0 if t > 0.1 else 10.0, 10.0]), 1.0)
     assert d.failed and d.reason == 'over_tension' and 'cable 3' in d.detail and t == pytest.approx(0.101)
 
 
 def test_a_cable_that_slackens_after_it_was_up_brakes():
-    start = PretensionStart(PretensionStartParams(dwell=1.0))
+    start = PretensionStart(_params(dwell=1.0))
     t, d = _run(start, lambda t: np.array([16.0, 0.2 if t > 0.4 else 16.0, 16.0, 16.0]), 2.0)
     assert d.failed and d.reason == 'slack' and 'cable 2' in d.detail
 
 
 def test_slack_while_hanging_is_not_a_fault_until_the_timeout():
     # a cable below the slack level that has never been up: still pretensioning (the timeout judges)
-    start = PretensionStart(PretensionStartParams(timeout=1.0))
+    start = PretensionStart(_params(timeout=1.0))
     d = start.update(0.0, [0.5, 5.0, 5.0, 5.0])
     assert d.state == 'pretensioning' and d.hold and d.lowest == 0.5
 
 
 def test_non_finite_tension_brakes():
-    start = PretensionStart()
+    start = PretensionStart(_params())
     d = start.update(0.0, [5.0, math.nan, 5.0, 5.0])
     assert d.failed and d.reason == 'sensor'
 
@@ -81,7 +86,7 @@ def test_non_finite_tension_brakes():
                                 {'floor': math.inf}, {'dwell': -1.0}])
 def test_refused_parameters(kw):
     with pytest.raises(ValueError):
-        PretensionStartParams(**kw)
+        _params(**kw)
 
 
 def test_tension_ramp_from_the_first_tensions_to_the_plan():

@@ -5,7 +5,7 @@ ankle cuff (cdlr_sim.leg, preset realistic: every hardware effect). Each run:
 
 1. the controller's start (limb_start, cdlr_control.pretension_start): the drives in torque
    mode wind every cable from its hanging tension (about 5.3 N) to the limb plan at the
-   start pose (cdlr_model.limb_statics, floor limb_floor = 15 N), the reference held, until
+   start pose (cdlr_model.limb_statics, floor limb_floor = 20 N), the reference held, until
    every measured tension has stayed above floor - margin for the dwell; its own checks
    end the commands on a timeout, an over-tension, a cable that slackens after it was up;
 2. E1 (the controller with limb_length 0.82008: the 2-D null space, the pretension along
