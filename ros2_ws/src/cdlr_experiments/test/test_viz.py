@@ -205,7 +205,7 @@ def test_markers_follow_the_running_graph_at_the_display_rate_of_simulated_time(
     from geometry_msgs.msg import PointStamped
     g = cdlr_graph('e1_none.yaml', {'cdlr_driver': {'duration': 3.0}},
                    topics={rc.MARKERS: MarkerArray, rc.TRUE_POSITION: PointStamped, rc.SAFETY_INDEX: Float64},
-                   nodes=(*CORE_NODES, 'viz'))
+                   nodes=(*CORE_NODES, 'viz'), compose=True)      # the core in one process, viz apart
     assert g.wait_finished(timeout=180) == 0
     msgs = g.messages[rc.MARKERS]
     t = np.array([stamp(m) for m in msgs])
