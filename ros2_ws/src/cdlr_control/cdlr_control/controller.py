@@ -93,7 +93,7 @@ class ControllerParams:
     pulley_kinematics: bool = False       # IK over pulleys of config.pulley_radius (cdlr_model.pulleys)
     limb_length: float = 0.0              # m, hip to cuff of a limb hinged at limb_hip; 0 = no limb (a free point)
     limb_hip: tuple = (0.25, 0.84, 1.2)   # m, the hip joint centre (E1's)
-    limb_floor: float = 20.0              # N, pretension floor of every cable with a limb (docs/safety.md)
+    limb_floor: float = 25.0              # N, pretension floor of every cable with a limb (docs/safety.md)
     limb_cuff_mass: float = 1.0           # kg, with a limb: what the cables carry of their own (the cuff, weighed)
     limb_pretension_gain: float = 1e-3    # m/(N s), the loop of the pretension on the measured tensions
     limb_pretension_max: float = 0.03     # m, clamp of the commanded offset along the limb
@@ -171,11 +171,11 @@ CONTROLLER_PARAMETERS = (
                   'limb_statics) and the admittance sees the force perpendicular to the limb', lo=0.0, hi=3.0),
     ParameterSpec('limb_hip', _DEFAULT.limb_hip, 'the hip joint centre (m, frame coordinates; E1\'s '
                   'x0, y0, z0 by default), used when limb_length > 0', lo=-10.0, hi=10.0),
-    ParameterSpec('limb_floor', _DEFAULT.limb_floor, 'with a limb: the lowest tension of every cable (N). 20 N: '
-                  'statically, on E1 with the realistic load cells (+-2 N offset, 1 N noise), 10 N lets S_index fall '
-                  'below S* for 14 of 50 hardware seeds, 15 N for none (python -m cdlr_experiments.limb_margins); '
-                  'in closed loop (limb_e1, 8000-count drive) 15 N ran E1 through for 5 of 10 seeds, 20 N for 10 of '
-                  '10 (docs/safety.md)', lo=0.0,
+    ParameterSpec('limb_floor', _DEFAULT.limb_floor, 'with a limb: the lowest tension of every cable (N). 25 N: '
+                  'the least floor with which E1 ran through in closed loop on the shipped drive for every one of '
+                  'hardware seeds 1-10 (python -m cdlr_experiments.limb_e1: 15 N 0 of 5, 20 N 5 of 10, 25 and '
+                  '30 N 10 of 10; held out, seeds 11-20: 8 of 10); statically 15 N would do (limb_margins; '
+                  'docs/safety.md)', lo=0.0,
                   hi=500.0, dynamic=True),
     ParameterSpec('limb_cuff_mass', _DEFAULT.limb_cuff_mass, 'with a limb: the mass the cables carry of their '
                   "own, the cuff's (kg, weighed; cdlr_sim.leg's 1 kg): the force estimate and the feed-forward use "

@@ -118,7 +118,7 @@ def test_limb_parameters_are_checked(cfg):
     assert ctrl.params.limb_floor == 18.0
 
 
-def _pretensioned(T, floor=20.0):
+def _pretensioned(T, floor=25.0):
     """Measured tensions after the start: the hanging ones raised to the floor."""
     return np.maximum(T, floor)
 

@@ -10,7 +10,7 @@ DT = 1e-3
 
 
 def _params(**kw) -> PretensionStartParams:
-    """The check's parameters at a 15 N floor (the cases below are written for it; the default is 20 N)."""
+    """The check's parameters at a 15 N floor (the cases below are written for it; the default is 25 N)."""
     return PretensionStartParams(**{'floor': 15.0, **kw})
 
 

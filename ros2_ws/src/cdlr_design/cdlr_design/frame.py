@@ -44,7 +44,7 @@ tensions have a 2-D null space (cdlr_model.limb_statics). Two objectives:
 * 'limb_s_min' = -(min over the task of S_struc of the controller's limb plan)
   + penalty x (share of the task where the plan misses the floor). The plan is
   limb_statics.distribute_limb_tensions (the least pretension keeping every
-  cable at the limb's floor, the controller's limb_floor 20 N by default),
+  cable at the limb's floor, the controller's limb_floor 25 N by default),
   called once on designs x poses; S_struc of its tensions is the same
   computation as for the min-variance tensions (evaluate_tensions, as
   SafetyEvaluator.evaluate on measured tensions), with the evaluator's
@@ -74,7 +74,7 @@ LIMB_OBJECTIVES = ('limb_s_min', 'limb_floor')      # need FrameEvaluator(limb=.
 # limb_floor: N per unit share of the task below the floor (1 N per 1 %) [chosen]
 DEFAULT_PENALTY = {'s_min': 1.0, 's_mean': 1.0, 'feasible': 0.0, 'cond': 10.0, 'limb_s_min': 1.0,
                    'limb_floor': 100.0}
-LIMB_FLOOR = 20.0              # N, the controller's default limb_floor (docs/safety.md)
+LIMB_FLOOR = 25.0              # N, the controller's default limb_floor (docs/safety.md)
 TAN_CAP = 1e3                  # as cdlr_safety.index.TAN_THETA_CAP
 SLACK_THRESHOLD = 1.0          # N, as cdlr_safety.index.DEFAULT_SLACK_THRESHOLD
 TENSION_TOLERANCE = 1e-6       # N, as SafetyEvaluator's default

@@ -5,7 +5,7 @@ ankle cuff (cdlr_sim.leg, preset realistic: every hardware effect). Each run:
 
 1. the controller's start (limb_start, cdlr_control.pretension_start): the drives in torque
    mode wind every cable from its hanging tension (about 5.3 N) to the limb plan at the
-   start pose (cdlr_model.limb_statics, floor limb_floor = 20 N), the reference held, until
+   start pose (cdlr_model.limb_statics, floor limb_floor = 25 N), the reference held, until
    every measured tension has stayed above floor - margin for the dwell; its own checks
    end the commands on a timeout, an over-tension, a cable that slackens after it was up;
 2. E1 (the controller with limb_length 0.82008: the 2-D null space, the pretension along
@@ -87,11 +87,13 @@ class _Watch:
 
 def run_limb_e1(admittance: str = 'none', hardware_seed: int = 1, drive_counts: int = 0,
                 duration: float | None = None, start: bool = True, rate: float = 1000.0,
-                controller_params: dict | None = None, robot_config: str | None = None) -> dict:
+                controller_params: dict | None = None, robot_config: str | None = None, sample_hook=None) -> dict:
     """One run (see the module docstring); a dict of its numbers. controller_params: on top of the limb's;
     robot_config: the controller's and the supervisor's robot file (e.g. robot_calibrated_hw1.yaml; None =
     the nominal one); the true robot is drawn from the nominal file and hardware_seed either way. start: the
-    controller's own start (limb_start), as the node runs it; False = E1 from hanging."""
+    controller's own start (limb_start), as the node runs it; False = E1 from hanging. sample_hook: None, or
+    called as sample_hook(t, robot, reading) on every sample, the start's included (e.g. to run the
+    supervisor's rules on the sensor readings, cdlr_safety.supervision)."""
     from cdlr_control.controller import FsmvaController
     from cdlr_model.config import default_config, load_config
     from cdlr_safety.index import SafetyEvaluator
@@ -106,6 +108,8 @@ def run_limb_e1(admittance: str = 'none', hardware_seed: int = 1, drive_counts: 
     t, t1 = 0.0, None if ctrl.start_check is not None else 0.0      # t1: when E1 began (the start was ready)
     while len(err) < n:
         reading = robot.sample(t)
+        if sample_hook is not None:
+            sample_hook(t, robot, reading)
         T_meas = cfg.measured_tensions(reading.tensions)
         if t1 is None:            # the start: the supervisor judges it by its own checks, not S*
             start_watch.see(t, robot, T_meas, evaluator)

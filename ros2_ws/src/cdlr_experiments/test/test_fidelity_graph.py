@@ -21,9 +21,9 @@ def test_session_presets_fill_the_driver_parameters():
     _, params = load_session(session_path('e1_variable.yaml'), preset='realistic')
     drv = params['cdlr_driver']['ros__parameters']
     assert drv['hardware'] == 'realistic' and drv['patient_type'] == 'leg'
-    assert drv['index_arm_tension'] == 17.0            # the hanging start: both index rules arm when up
+    assert drv['index_arm_tension'] == 22.0            # the hanging start: both index rules arm when up
     assert params['cdlr_fsmva']['ros__parameters']['limb_length'] == 0.82008
-    assert params['cdlr_safety_supervisor']['ros__parameters']['start_pretension'] == 17.0
+    assert params['cdlr_safety_supervisor']['ros__parameters']['start_pretension'] == 22.0
     _, params = load_session(session_path('e1_variable.yaml'), preset='ideal')
     assert params['cdlr_driver']['ros__parameters']['hardware'] == 'ideal'
     _, params = load_session(session_path('e2_groupA.yaml'), preset='realistic')

@@ -2,7 +2,7 @@
 
 A cuff on a limb hangs on the cables at about the cuff's weight (5.3 N per cable
 on E1's start pose); the controller's limb distribution wants every cable at
-limb_floor (20 N). Motion is allowed only once every *measured* tension has
+limb_floor (25 N). Motion is allowed only once every *measured* tension has
 stayed above floor - margin for a dwell time. The checks of its own:
 
 - ``timeout``: not pretensioned within `timeout` s of the first sample: brake,
@@ -39,7 +39,7 @@ FAILED = 'failed'
 
 @dataclass(frozen=True)
 class PretensionStartParams:
-    floor: float = 20.0     # N, the planned floor (the controller's limb_floor)
+    floor: float = 25.0     # N, the planned floor (the controller's limb_floor)
     margin: float = 3.0     # N, floor - margin counts as pretensioned: load-cell offset 2 N + 1 N noise [chosen]
     dwell: float = 0.5      # s, every cable above floor - margin this long before motion [chosen]
     timeout: float = 5.0    # s from the first sample to pretensioned, else brake [chosen]
