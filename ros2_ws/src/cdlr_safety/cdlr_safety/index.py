@@ -139,7 +139,7 @@ class SafetyEvaluator:
         self.tan_cap = float(tan_cap)
         self.tension_tolerance = float(tension_tolerance)
         # Plain-float copies for the scalar fast path.
-        self._pulleys = [tuple(float(v) for v in b) for b in config.pulleys]
+        self._pulleys = scalar_pulleys(config)
         self._cx, self._cy = (float(v) for v in config.workspace_center_xy)
         self._zm = float(config.upper_surface_z)
         self._ea = float(config.cable_ea)
@@ -296,16 +296,10 @@ class SafetyEvaluator:
         a_i = EA / L_i + k_e - g_i; geom_ok is False if P sits on a pulley.
         """
         s = self.sign
-        geom_ok = True
         k00 = k01 = k02 = k11 = k12 = k22 = 0.0
         g_sum = 0.0
-        for i, ((bx, by, bz), Ti) in enumerate(zip(self._pulleys, T)):
-            dx, dy, dz = bx - x, by - y, bz - z
-            L = math.sqrt(dx * dx + dy * dy + dz * dz)
-            if not L > _LENGTH_EPS:
-                geom_ok = False
-                L = _LENGTH_EPS
-            ux, uy, uz = dx / L, dy / L, dz / L
+        cables, geom_ok = scalar_cable_directions(self._pulleys, x, y, z)
+        for i, ((ux, uy, uz, L), Ti) in enumerate(zip(cables, T)):
             te = self._ke * (L - self._le0) if te_given is None else te_given[i]
             g = (Ti + s * te) / L
             a = self._ea / L + self._ke - g          # springs add stiffness under both signs
@@ -358,6 +352,30 @@ class SafetyEvaluator:
         if v >= self.config.v_max:
             return OVER_SPEED
         return OK
+
+
+def scalar_pulleys(config: RobotConfig) -> list[tuple[float, float, float]]:
+    """The pulleys b_i of a robot file as plain-float tuples (the scalar hot path's form)."""
+    return [tuple(float(v) for v in b) for b in config.pulleys]
+
+
+def scalar_cable_directions(pulleys, x: float, y: float, z: float) -> tuple[list, bool]:
+    """([(ux, uy, uz, L)] per cable, geom_ok) at P = (x, y, z), in plain floats.
+
+    u_i the unit vector from P toward pulley b_i, L_i = |b_i - P|; geom_ok is False if P sits
+    on a pulley (L_i floored at 1e-9 there). The scalar path's cable geometry: the stiffness of
+    evaluate_scalar and the supervisor's limb rule (cdlr_safety.supervision.LimbRule) share it.
+    """
+    geom_ok = True
+    out = []
+    for bx, by, bz in pulleys:
+        dx, dy, dz = bx - x, by - y, bz - z
+        L = math.sqrt(dx * dx + dy * dy + dz * dz)
+        if not L > _LENGTH_EPS:
+            geom_ok = False
+            L = _LENGTH_EPS
+        out.append((dx / L, dy / L, dz / L, L))
+    return out, geom_ok
 
 
 def _capped_tan(dz, h, cap):

@@ -1,4 +1,4 @@
-"""The supervisor's rules, ROS-free: hard limits, the index rule, the stop latch, reset.
+"""The supervisor's rules, ROS-free: hard limits, the index rule, the limb rule, the stop latch, reset.
 
 The supervisor node is a thin shell that feeds sensor samples in and
 publishes what comes out; everything that decides a stop lives here so it can
@@ -14,6 +14,13 @@ import numpy as np
 
 from cdlr_model.config import RobotConfig
 from cdlr_model.pretension_check import FAILED, READY, PretensionStart, PretensionStartParams
+
+from .index import scalar_cable_directions, scalar_pulleys
+
+# the rules that wait, on a start from hanging, until the cables are pretensioned (start_pretension)
+ARMED_RULES = ('index_below_threshold', 'slack_cable', 'limb_overload', 'limb_length_mismatch')
+LIMB_CONDITIONS = ('limb_overload', 'limb_length_mismatch')
+_HIP_EPS = 1e-6             # m; a cuff closer than this to the hip has no limb direction
 
 # the stop condition and detail of each silent stream (watchdog.StreamWatchdog's names)
 SILENCE_CONDITIONS = {'encoders': ('stale_encoders', 'sensor stream silent'),
@@ -68,14 +75,31 @@ class SupervisorLimits:
     start_pretension: float = 0.0
     start_dwell: float = 0.5              # s
     start_timeout: float = 6.0            # s from the first sample (the controller's own start gives up at 5 s)
+    # a limb hinged at a hip carries the cuff (LimbRule): 0 = no limb, the rule is off
+    limb_length: float = 0.0              # m, hip centre to cuff
+    limb_hip: tuple = (0.25, 0.84, 1.2)   # m, the hip joint centre (E1's)
+    limb_max_compression: float = 80.0    # N, the cables' load along the limb on the joint (docs/safety.md)
+    limb_length_tolerance: float = 0.025  # m, | |P - hip| - limb_length | at most this (docs/safety.md)
+    limb_cuff_mass: float = 1.0           # kg, what the cables carry of their own (the cuff)
 
     def validate(self) -> None:
         for name in ('slack_threshold', 'tracker_disagreement', 'tracker_timeout', 'reset_min_safe_time',
                      'workspace_margin', 'reset_hysteresis', 'tracker_freeze_count', 'start_pretension',
-                     'start_dwell', 'start_timeout'):
+                     'start_dwell', 'start_timeout', 'limb_length', 'limb_max_compression',
+                     'limb_length_tolerance', 'limb_cuff_mass'):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise ValueError(f"parameter '{name}' = {v!r}: must be a finite number >= 0")
+        hip = self.limb_hip
+        if not (len(hip) == 3 and all(isinstance(v, (int, float)) and math.isfinite(v) for v in hip)):
+            raise ValueError(f"parameter 'limb_hip' = {hip!r}: must be three finite numbers [x, y, z] (m)")
+        if self.limb_length > 0:
+            if not self.limb_max_compression > 0:
+                raise ValueError(f"parameter 'limb_max_compression' = {self.limb_max_compression:g}: must be "
+                                 'above 0 N with a limb (limb_length > 0)')
+            if not 0 < self.limb_length_tolerance < self.limb_length:
+                raise ValueError(f"parameter 'limb_length_tolerance' = {self.limb_length_tolerance:g}: must be "
+                                 f'above 0 and below limb_length ({self.limb_length:g} m) with a limb')
         if self.start_pretension > 0:
             if not self.start_pretension > self.slack_threshold:
                 raise ValueError(f"parameter 'start_pretension' = {self.start_pretension:g}: must be above "
@@ -91,6 +115,59 @@ class SupervisorLimits:
         return PretensionStart(PretensionStartParams(
             floor=self.start_pretension, margin=0.0, dwell=self.start_dwell, timeout=self.start_timeout,
             t_max=max(float(tension_max), self.start_pretension * (1 + 1e-9)), slack=self.slack_threshold))
+
+
+class LimbRule:
+    """The load on a limb hinged at a hip, and the cuff's distance from the hip, from the sensors alone.
+
+    The cuff P (encoder kinematics) sits at the end of a limb of length l on a hip H. With
+    e = (H - P) / |H - P| (toward the hip, cdlr_model.limb_statics' convention) and u_i the unit
+    vectors from P to the pulleys (index.scalar_cable_directions, the index's own), the limb's
+    compression (the hip's reaction, > 0 pushes the cuff away from the hip) is
+
+        N = e . sum_i T_i u_i - m_cuff g e_z
+
+    the measured tensions' resultant along the limb minus the part of it that holds the cuff's
+    weight (quasi-static: the cuff's inertia is left out; the cables' ringing that shakes it shows as
+    the estimate's spread from sample to sample, docs/safety.md). The rule stops on
+    N > max_compression (`limb_overload`, value N) and on | |H - P| - l | > tolerance
+    (`limb_length_mismatch`, value |H - P|); a non-finite N (the cuff on the hip) counts as
+    overload. Plain floats: a few microseconds a sample.
+    """
+
+    def __init__(self, config: RobotConfig, limits: SupervisorLimits):
+        self.pulleys = scalar_pulleys(config)
+        self.length = float(limits.limb_length)
+        self.hip = tuple(float(v) for v in limits.limb_hip)
+        self.max_compression = float(limits.limb_max_compression)
+        self.tolerance = float(limits.limb_length_tolerance)
+        self.cuff_weight = float(limits.limb_cuff_mass) * float(config.gravity)
+
+    def measure(self, P, T) -> tuple[float, float]:
+        """(N, |H - P|) at the cuff P (3 floats) under the tensions T (4 floats); N NaN on the hip."""
+        x, y, z = P
+        hx, hy, hz = self.hip
+        vx, vy, vz = hx - x, hy - y, hz - z
+        d = math.sqrt(vx * vx + vy * vy + vz * vz)
+        if not d > _HIP_EPS:
+            return math.nan, d
+        ex, ey, ez = vx / d, vy / d, vz / d
+        cables, _ = scalar_cable_directions(self.pulleys, x, y, z)
+        c = 0.0
+        for (ux, uy, uz, _), Ti in zip(cables, T):
+            c += Ti * (ux * ex + uy * ey + uz * ez)
+        return c - self.cuff_weight * ez, d
+
+    def violations(self, compression: float, distance: float) -> list:
+        out = []
+        if not compression <= self.max_compression:
+            out.append(('limb_overload', compression,
+                        f'the cables load the limb with {compression:.1f} N (limb_max_compression '
+                        f'{self.max_compression:g} N)'))
+        if not abs(distance - self.length) <= self.tolerance:
+            out.append(('limb_length_mismatch', distance,
+                        f'|P - hip| = {distance:.4f} m, limb_length {self.length:g} +- {self.tolerance:g} m'))
+        return out
 
 
 @dataclass
@@ -145,6 +222,13 @@ class SafetySupervisor:
         # a start from hanging: the arming check until every cable is pretensioned (limits.start_pretension)
         self.arming = self.limits.start_check(config.tension_max)
         self.armed_at: float | None = None if self.arming is not None else 0.0
+        # a limb on a hip (limits.limb_length > 0): its load and the cuff's distance from the hip
+        self.limb = LimbRule(config, self.limits) if self.limits.limb_length > 0 else None
+        self.limb_compression = math.nan        # N, the last sample's estimate
+        self.limb_length_error = math.nan       # m, the last sample's |P - hip| - limb_length
+        self.limb_compression_max = -math.inf   # N, largest since armed
+        self.limb_length_error_max = 0.0        # m, largest |error| since armed
+        self.limb_counts = dict.fromkeys(LIMB_CONDITIONS, 0)    # samples judged in violation, by condition
 
     @property
     def arming_state(self) -> str:
@@ -202,6 +286,8 @@ class SafetySupervisor:
         P = np.asarray(P, dtype=float)
         T = np.asarray(tensions, dtype=float)
         violations = []
+        if self.limb is not None:
+            self.limb_compression = self.limb_length_error = math.nan
         if not (np.all(np.isfinite(P)) and np.all(np.isfinite(T)) and math.isfinite(speed)):
             ev = None
             index = 0.0
@@ -220,6 +306,10 @@ class SafetySupervisor:
             if np.any(P < self.box_lo) or np.any(P > self.box_hi):
                 violations.append(('outside_workspace', float(np.max(np.maximum(self.box_lo - P, P - self.box_hi))),
                                    f'P = {np.round(P, 4).tolist()}'))
+            if self.limb is not None:
+                comp, dist = self.limb.measure(P.tolist(), T.tolist())
+                self.limb_compression, self.limb_length_error = comp, dist - self.limb.length
+                violations.extend(self.limb.violations(comp, dist))
             # the hard limits first: the stop record names the root cause (a slack cable also zeroes the index)
             if not index >= self.config.estop_threshold:
                 reason = getattr(ev, 'reason', '') or ''
@@ -252,6 +342,8 @@ class SafetySupervisor:
             violations.append((condition, math.nan, detail))
         if self.arming is not None:
             violations = self._start_rules(t, T, violations)
+        if self.limb is not None and self.arming is None:
+            self._limb_record(violations)
         verdict = Verdict(index=index if math.isfinite(index) else 0.0, evaluation=ev, violations=violations)
         self._latch(t, verdict)
         self.last_verdict = verdict
@@ -264,10 +356,21 @@ class SafetySupervisor:
         if d.state == READY:
             self.arming, self.armed_at = None, t          # armed: this sample is judged by every rule
             return violations
-        kept = [v for v in violations if v[0] not in ('index_below_threshold', 'slack_cable')]
+        kept = [v for v in violations if v[0] not in ARMED_RULES]
         if d.state == FAILED:
             kept.insert(0, (f'start_{d.reason}', d.lowest, d.detail))
         return kept
+
+    def _limb_record(self, violations: list) -> None:
+        """Armed: the limb rule's largest values and its counts of violating samples."""
+        comp, err = self.limb_compression, self.limb_length_error
+        if comp > self.limb_compression_max:          # NaN (a non-finite sample) compares False
+            self.limb_compression_max = comp
+        if abs(err) > self.limb_length_error_max:
+            self.limb_length_error_max = abs(err)
+        for v in violations:
+            if v[0] in self.limb_counts:
+                self.limb_counts[v[0]] += 1
 
     def report_stale(self, stream: str, age: float, t: float | None = None) -> None:
         """A sensor stream, or the controller's answers to it, went silent (checked by the node's

@@ -5,8 +5,10 @@ its speed, measured cable tensions for the factors; with a calibrated robot
 file, its drum radii, reference lengths, pulleys and load-cell gain/offset), never from the
 controller's beliefs; publishes it on every sample (the driver's heartbeat),
 publishes every factor on diagnostics, and latches /cdlr/estop (reliable,
-transient-local) when S_index < S* or a hard limit is crossed. The reset
-service refuses while the state is unsafe.
+transient-local) when S_index < S* or a hard limit is crossed; with a limb
+on a hip (limb_length > 0), also when the measured tensions overload the limb
+or the cuff leaves the limb's length from the hip (supervision.LimbRule). The
+reset service refuses while the state is unsafe.
 
 A thin shell: the stop rules and the reset decision are
 cdlr_safety.supervision.SafetySupervisor, the wall-clock silence of the sensor
@@ -67,9 +69,46 @@ PARAMS = [
     rc.Param('start_dwell', 0.5, 'with start_pretension: every cable pretensioned this long (s)', lo=0.0, hi=60.0),
     rc.Param('start_timeout', 6.0, 'with start_pretension: stop (start_timeout) if not pretensioned within this '
              'time of the first sample (s)', lo=0.0, hi=600.0),
+    rc.Param('limb_length', 0.0, 'a limb hinged at limb_hip carries the cuff: its length, hip centre to cuff (m, '
+             'as told to the controller); the limb rule stops on limb_overload and limb_length_mismatch, '
+             'armed with the index rule (start_pretension); 0 = no limb, the rule is off', lo=0.0, hi=3.0),
+    rc.Param('limb_hip', [0.25, 0.84, 1.2], "with a limb: the hip joint centre (m, frame coordinates; E1's)",
+             lo=-10.0, hi=10.0),
+    rc.Param('limb_max_compression', 80.0, 'with a limb: stop (limb_overload) when the measured tensions load '
+             "the limb along its axis with more than this (N: their resultant toward the hip minus the cuff's "
+             'weight, one sample). 80 N: E1 on the prosthetic limb (limb_e1, hardware seeds 1-3) reads at most '
+             '49 N at a 25 N floor and 53 N at 30 N (true 39 and 48 N: the load cells\' noise and the cable '
+             "ringing spread one sample's estimate by -20..+15 N); docs/safety.md", lo=0.0, hi=5000.0),
+    rc.Param('limb_length_tolerance', 0.025, 'with a limb: stop (limb_length_mismatch) when |P - hip| from the '
+             'encoder kinematics differs from limb_length by more (m). 25 mm: the cuff compresses by '
+             'compression / 4 kN/m (20 mm at limb_max_compression), and E1 reads -12.7 to +0.5 mm on the nominal '
+             'model at 20-30 N floors (docs/safety.md)', lo=0.0, hi=1.0),
+    rc.Param('limb_cuff_mass', 1.0, "with a limb: the cuff's mass (kg); its weight's part along the limb is "
+             "taken off the cables' resultant (the controller's limb_cuff_mass)", lo=0.0, hi=100.0),
     rc.Param('estop_republish_period', 1.0, 'republish the e-stop state this often (s)', lo=0.01, hi=60.0),
     rc.Param('diagnostics_rate', 20.0, 'diagnostics rate (Hz)', lo=0.1, hi=1000.0),
 ]
+
+
+def supervisor_limits(p: dict) -> SupervisorLimits:
+    """The rules' limits from the node's validated parameters; ParameterError naming a bad combination
+    (start_pretension vs slack_threshold, start_timeout vs start_dwell, the limb's tolerance vs its length)."""
+    limits = SupervisorLimits(slack_threshold=p['slack_threshold'],
+                              tracker_disagreement=p['tracker_disagreement'],
+                              tracker_timeout=p['tracker_timeout'],
+                              tracker_freeze_count=p['tracker_freeze_count'],
+                              reset_min_safe_time=p['reset_min_safe_time'],
+                              reset_hysteresis=p['reset_hysteresis'],
+                              start_pretension=p['start_pretension'], start_dwell=p['start_dwell'],
+                              start_timeout=p['start_timeout'],
+                              limb_length=p['limb_length'], limb_hip=tuple(p['limb_hip']),
+                              limb_max_compression=p['limb_max_compression'],
+                              limb_length_tolerance=p['limb_length_tolerance'], limb_cuff_mass=p['limb_cuff_mass'])
+    try:
+        limits.validate()
+    except ValueError as exc:
+        raise rc.ParameterError(str(exc), str(exc).split("'")[1] if "'" in str(exc) else None) from None
+    return limits
 
 
 class SupervisorNode(Node):
@@ -80,18 +119,7 @@ class SupervisorNode(Node):
         self.p = p
         self.config = rc.load_robot_config(p)
         self.readings = SensorReadings(self.config, p['initial_position'])
-        limits = SupervisorLimits(slack_threshold=p['slack_threshold'],
-                                  tracker_disagreement=p['tracker_disagreement'],
-                                  tracker_timeout=p['tracker_timeout'],
-                                  tracker_freeze_count=p['tracker_freeze_count'],
-                                  reset_min_safe_time=p['reset_min_safe_time'],
-                                  reset_hysteresis=p['reset_hysteresis'],
-                                  start_pretension=p['start_pretension'], start_dwell=p['start_dwell'],
-                                  start_timeout=p['start_timeout'])
-        try:
-            limits.validate()
-        except ValueError as exc:         # a combination: start_pretension vs slack_threshold, timeout vs dwell
-            raise rc.ParameterError(str(exc), str(exc).split("'")[1] if "'" in str(exc) else None) from None
+        limits = supervisor_limits(p)
         t0 = time.perf_counter()
         self.evaluator = SafetyEvaluator(self.config, slack_threshold=p['slack_threshold'])
         self.get_logger().info(f'workspace constants ready in {time.perf_counter() - t0:.2f} s')
@@ -252,6 +280,13 @@ class SupervisorNode(Node):
               'tracker_gap': f'{self.rules.tracker_gap:.6g}', 'tracker_gap_max': f'{self.rules.tracker_gap_max:.6g}',
               'start': self.rules.arming_state,
               'armed_at': '' if self.rules.armed_at is None else f'{self.rules.armed_at:.6f}'}
+        if self.rules.limb is not None:
+            r = self.rules
+            kv.update({'limb_compression': f'{r.limb_compression:.6g}',
+                       'limb_compression_max': f'{r.limb_compression_max:.6g}',
+                       'limb_length_error': f'{r.limb_length_error:.6g}',
+                       'limb_length_error_max': f'{r.limb_length_error_max:.6g}',
+                       **{f'{c}_count': str(n) for c, n in r.limb_counts.items()}})
         ev = verdict.evaluation
         if ev is not None:
             for name in FACTORS:
