@@ -23,7 +23,9 @@ def test_session_presets_fill_the_driver_parameters():
     assert drv['hardware'] == 'realistic' and drv['patient_type'] == 'leg'
     assert drv['index_arm_tension'] == 22.0            # the hanging start: both index rules arm when up
     assert params['cdlr_fsmva']['ros__parameters']['limb_length'] == 0.82008
-    assert params['cdlr_safety_supervisor']['ros__parameters']['start_pretension'] == 22.0
+    sup = params['cdlr_safety_supervisor']['ros__parameters']
+    assert sup['start_pretension'] == 22.0
+    assert sup['limb_length'] == 0.82008 and sup['limb_hip'] == [0.25, 0.84, 1.2]     # its limb rule
     _, params = load_session(session_path('e1_variable.yaml'), preset='ideal')
     assert params['cdlr_driver']['ros__parameters']['hardware'] == 'ideal'
     _, params = load_session(session_path('e2_groupA.yaml'), preset='realistic')
@@ -37,9 +39,8 @@ def _values(msg: DiagnosticArray) -> dict:
 
 @pytest.mark.timeout(240)
 def test_realistic_preset_starts_the_limb_from_hanging_and_publishes_hip_knee_ankle(domain_id):
-    # the 8000-count drive of docs/safety.md (on the 500-line one E1 on the limb stops within 0.7 s)
-    overrides = {'cdlr_driver': {'duration': 2.0, 'hardware_overrides': '{drive: {encoder_counts_per_rev: 8000}}'},
-                 'cdlr_fsmva': {'admittance.mode': 'none', 'status_rate': 200.0}}
+    # the shipped drive, the default 25 N floor (docs/safety.md)
+    overrides = {'cdlr_driver': {'duration': 2.0}, 'cdlr_fsmva': {'admittance.mode': 'none', 'status_rate': 200.0}}
     with GraphRun(domain_id, 'e1_variable.yaml', overrides, preset='realistic',
                   topics={rc.LEG: PoseArray, rc.TRUE_POSITION: PointStamped, rc.REFERENCE: PointStamped,
                           rc.CONTROLLER_STATE: DiagnosticArray, rc.SAFETY_DIAGNOSTICS: DiagnosticArray}) as g:
@@ -54,6 +55,9 @@ def test_realistic_preset_starts_the_limb_from_hanging_and_publishes_hip_knee_an
     assert 1.0 < float(sup[-1]['armed_at']) < 1.8
     assert all(s['estop'] == 'false' for s in sup), [s['stop_condition'] for s in sup if s['estop'] == 'true']
     assert max(float(c['t_ref']) for c in ctrl) > 0.2          # E1 ran after the start
+    # the supervisor's limb rule judged the limb once armed: the pretension's load on the hip, the cuff's distance
+    assert 15.0 < float(sup[-1]['limb_compression']) < 80.0, sup[-1]
+    assert abs(float(sup[-1]['limb_length_error'])) < 0.025, sup[-1]
     legs = g.messages[rc.LEG]
     assert len(legs) >= 50                                          # 50 Hz over 1.5 s
     m = legs[-1]

@@ -32,7 +32,8 @@ _LIMB_CONTROLLER = {'limb_length': 0.82008, 'limb_hip': [0.25, 0.84, 1.2]}
 # Hanging, the cables carry the 1 kg cuff (~5.3 N each): S_index is below S* before anything moves
 # (docs/safety.md). The supervisor arms its index and slack rules once every measured tension has
 # stayed >= 22 N (the controller's limb_floor 25 N - its 3 N start margin) for 0.5 s.
-_LIMB_SUPERVISOR = {'start_pretension': 22.0}
+# Its limb rule (limb_overload, limb_length_mismatch) knows the same limb.
+_LIMB_SUPERVISOR = {'start_pretension': 22.0, **_LIMB_CONTROLLER}
 _LIMB_DRIVER = {'index_arm_tension': 22.0}    # the driver's copy of the index rule arms the same way
 PRESETS: dict[str, dict] = {
     'ideal': {'cdlr_driver': {'hardware': 'ideal', 'patient_type': 'constant', 'patient_force': [0.0, 0.0, -10.0]}},
