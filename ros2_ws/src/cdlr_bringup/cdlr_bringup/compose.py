@@ -47,14 +47,16 @@ def compose_arg(text: str) -> tuple[str, ...]:
 
 def compose_commands(commands: list[tuple[str, list[str]]], chosen=tuple(COMPOSABLE)) -> list[tuple[str, list[str]]]:
     """The launcher's (name, argv) list with its composable nodes (of `chosen`) replaced by one composed
-    process, started where the first of them was (their --ros-args are the same parameter file)."""
+    process, started where the last of them was (their --ros-args are the same parameter file): a node
+    started between them (viz) starts up while the composed one does, instead of after it while its
+    lockstep driver waits for that node's subscription."""
     keys = composable([name for name, _ in commands], chosen)
     if not keys:
         return commands
     ros_args = next(cmd[cmd.index('--ros-args'):] for name, cmd in commands if name in keys)
     out = []
     for name, cmd in commands:
-        if name == keys[0]:
+        if name == keys[-1]:
             out.append((COMPOSED, [sys.executable, '-m', 'cdlr_bringup.compose', *keys, *ros_args]))
         elif name not in keys:
             out.append((name, cmd))

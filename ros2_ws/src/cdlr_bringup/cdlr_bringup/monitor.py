@@ -52,9 +52,12 @@ class SessionMonitor:
         self._deep_qos = q
         self._truth_subscription = None      # subscribe_truth(): the lockstep driver waits for it
         n = self.node
-        n.create_subscription(PointStamped, rc.REFERENCE, lambda m: self._point(self.reference, m), q)
-        n.create_subscription(PointStamped, rc.COMMANDED_POSITION, lambda m: self._point(self.commanded, m), q)
-        n.create_subscription(Float64, rc.SAFETY_INDEX, lambda m: self.index.append(m.data), q)
+        self._streams = {   # the summary's sample streams (wait_for_publishers: matched before the driver steps)
+            rc.REFERENCE: n.create_subscription(PointStamped, rc.REFERENCE,
+                                                lambda m: self._point(self.reference, m), q),
+            rc.COMMANDED_POSITION: n.create_subscription(PointStamped, rc.COMMANDED_POSITION,
+                                                         lambda m: self._point(self.commanded, m), q),
+            rc.SAFETY_INDEX: n.create_subscription(Float64, rc.SAFETY_INDEX, lambda m: self.index.append(m.data), q)}
         n.create_subscription(Bool, rc.ESTOP, lambda m: self.estop_events.append((time.monotonic(), m.data)),
                               rc.LATCHED_QOS)
         n.create_subscription(Bool, rc.BRAKE, lambda m: self.brake_events.append((time.monotonic(), m.data)),
@@ -143,11 +146,11 @@ class SessionMonitor:
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             check()
-            if all(self.node.count_publishers(t) > 0 for t in want):
-                time.sleep(0.2)
+            # matched to this monitor's own subscriptions, not only discovered (it waited 0.2 s after that)
+            if all(self._streams[t].get_publisher_count() > 0 for t in want):
                 return
-            time.sleep(0.05)
-        missing = [t for t in want if self.node.count_publishers(t) == 0]
+            time.sleep(0.01)
+        missing = [t for t in want if self._streams[t].get_publisher_count() == 0]
         raise LaunchError(f'publishers of {missing} did not appear within {timeout:.0f} s')
 
     def wait_for_recorder(self, record_argv, node_names, timeout: float,

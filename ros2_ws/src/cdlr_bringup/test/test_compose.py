@@ -17,15 +17,15 @@ COMMANDS = [('supervisor', ['/x/supervisor', *ROS_ARGS]), ('controller', ['/x/fs
             ('viz', ['/x/viz', *ROS_ARGS]), ('driver', ['/x/driver', *ROS_ARGS])]
 
 
-def test_the_composable_nodes_become_one_process_where_the_first_started():
+def test_the_composable_nodes_become_one_process_where_the_last_started():
     out = compose.compose_commands(COMMANDS)
-    assert [name for name, _ in out] == [compose.COMPOSED, 'viz']
-    assert out[0][1] == [sys.executable, '-m', 'cdlr_bringup.compose', 'supervisor', 'controller', 'driver',
+    assert [name for name, _ in out] == ['viz', compose.COMPOSED]      # viz starts up beside it
+    assert out[1][1] == [sys.executable, '-m', 'cdlr_bringup.compose', 'supervisor', 'controller', 'driver',
                          *ROS_ARGS]
-    assert out[1] == COMMANDS[2]
+    assert out[0] == COMMANDS[2]
     pair = compose.compose_commands(COMMANDS, ('driver', 'controller'))
-    assert [name for name, _ in pair] == ['supervisor', compose.COMPOSED, 'viz']
-    assert pair[1][1][3:5] == ['controller', 'driver']          # start order, not the order asked
+    assert [name for name, _ in pair] == ['supervisor', 'viz', compose.COMPOSED]
+    assert pair[2][1][3:5] == ['controller', 'driver']          # start order, not the order asked
     # fewer than two of them in the session: nothing to compose
     assert compose.compose_commands(COMMANDS[2:]) == COMMANDS[2:]
 
