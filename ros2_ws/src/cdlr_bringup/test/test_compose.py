@@ -85,10 +85,14 @@ def test_composed_gives_the_summary_of_separate_processes(domain_id, tmp_path, s
             # once, on a loaded clean clone, the tracking after the stop differed (0.134 vs 0.138 mm RMSE), all
             # else equal. Not reproduced idle (3 + 3 runs equal); the suspected cause, a message lost on the
             # loopback and repaired after the next sample, is not verified (docs/sessions.md). Everything up to
-            # the stop stays exact; the tracking after it within 5 %.
+            # the stop stays exact; the tracking after it within 5 %, the admittance's range within 0.1 % (seen
+            # once too: M_d's largest 34928.4 vs 34931.6 kg).
             for key in ('tracking_vs_reference', 'tracking_vs_commanded'):
                 assert composed.pop(key)['rmse_mm'] == pytest.approx(separate[key]['rmse_mm'], rel=0.05), options
-            assert composed == {k: v for k, v in separate.items() if not k.startswith('tracking_vs_')}, options
+            for key, bounds in composed.pop('admittance_range').items():
+                assert bounds == pytest.approx(separate['admittance_range'][key], rel=1e-3), (options, key)
+            after_stop = ('tracking_vs_reference', 'tracking_vs_commanded', 'admittance_range')
+            assert composed == {k: v for k, v in separate.items() if k not in after_stop}, options
         else:
             assert composed == separate, options
         if 'BAG' in options:
