@@ -223,6 +223,7 @@ def _record(args, ros_args: list[str], writer: BagWriter, stop: threading.Event,
     rclpy.init(args=['record'] + ros_args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     recorder = None
+    closed = False
     try:
         node = rclpy.create_node(args.node_name, start_parameter_services=False)
         options = _recorder_options(args)
@@ -231,17 +232,43 @@ def _record(args, ros_args: list[str], writer: BagWriter, stop: threading.Event,
         recorder.start()
         elapsed = _poll_until_stopped(recorder, options, args.stop_after, stop, log)
         recorder.stop()
+        closed = True
     finally:
         if recorder is None:
             try:
                 writer.close()
             except BagWriteError:
                 pass
+        _bounded_teardown(node, rclpy, log, 0 if closed else 1)
+    return recorder, elapsed
+
+
+TEARDOWN_HANG = 5.0     # wall s rclpy's teardown may take once the bag is closed
+
+
+def _bounded_teardown(node, rclpy, log, code: int) -> None:
+    """destroy_node and rclpy.shutdown, at most TEARDOWN_HANG s: then every thread's stack and exit `code` (0
+    once the bag is closed; as cdlr_common.node.shut_down does for the nodes: rclpy's teardown hung a process
+    in CI)."""
+    import faulthandler
+    import os
+
+    def hung():
+        log(f'[record] WARNING: rclpy teardown not finished after {TEARDOWN_HANG:g} s; the stacks of every '
+            f'thread follow, then exit {code}')
+        faulthandler.dump_traceback(file=sys.stderr, all_threads=True)
+        sys.stderr.flush()
+        os._exit(code)
+    watchdog = threading.Timer(TEARDOWN_HANG, hung)
+    watchdog.daemon = True
+    watchdog.start()
+    try:
         if node is not None:
             node.destroy_node()
         if rclpy.ok():
             rclpy.shutdown()
-    return recorder, elapsed
+    finally:
+        watchdog.cancel()
 
 
 def _log_summary(writer: BagWriter, recorder, elapsed: float, log) -> None:
