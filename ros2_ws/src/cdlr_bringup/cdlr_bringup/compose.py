@@ -45,6 +45,11 @@ def compose_arg(text: str) -> tuple[str, ...]:
     return keys
 
 
+def composed_command(keys, ros_args) -> list[str]:
+    """The argv of one process running the nodes `keys` (in start order) with these --ros-args."""
+    return [sys.executable, '-m', 'cdlr_bringup.compose', *keys, *ros_args]
+
+
 def compose_commands(commands: list[tuple[str, list[str]]], chosen=tuple(COMPOSABLE)) -> list[tuple[str, list[str]]]:
     """The launcher's (name, argv) list with its composable nodes (of `chosen`) replaced by one composed
     process, started where the last of them was (their --ros-args are the same parameter file): a node
@@ -57,7 +62,7 @@ def compose_commands(commands: list[tuple[str, list[str]]], chosen=tuple(COMPOSA
     out = []
     for name, cmd in commands:
         if name == keys[-1]:
-            out.append((COMPOSED, [sys.executable, '-m', 'cdlr_bringup.compose', *keys, *ros_args]))
+            out.append((COMPOSED, composed_command(keys, ros_args)))
         elif name not in keys:
             out.append((name, cmd))
     return out

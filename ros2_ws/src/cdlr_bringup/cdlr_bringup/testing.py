@@ -17,7 +17,6 @@ executables are resolved the way `ros2 run` resolves them.
 from __future__ import annotations
 
 import os
-import sys
 import tempfile
 import time
 from contextlib import contextmanager
@@ -189,8 +188,9 @@ class GraphRun:
                                                workdir=self.workdir, name=spec.key)
 
     def _start_composed(self, pfile: str, qos) -> None:
-        cmd = [sys.executable, '-m', 'cdlr_bringup.compose', *self.composed, '--ros-args', '--params-file', pfile]
-        proc = ChildProcess('composed', cmd, env=ros_env(self.domain_id),
+        from .compose import COMPOSED, composed_command
+        cmd = composed_command(self.composed, ['--ros-args', '--params-file', pfile])
+        proc = ChildProcess(COMPOSED, cmd, env=ros_env(self.domain_id),
                             log_path=os.path.join(self.workdir, 'composed.log'))
         for key in self.composed:
             self.procs[key] = proc
