@@ -11,7 +11,9 @@ bash "$ROOT/scripts/bootstrap.sh"
 # shellcheck disable=SC1091
 . "$ROOT/scripts/env.sh"
 cd "$ROOT"
-workers="${CDLR_TEST_WORKERS:-$(n=$((2 * $(nproc))); echo $((n > 8 ? 8 : n)))}"
+# the cores: nproc counts OMP_NUM_THREADS, which env.sh sets to 1 (one BLAS thread per process)
+cores="$(OMP_NUM_THREADS='' OMP_THREAD_LIMIT='' nproc)"
+workers="${CDLR_TEST_WORKERS:-$(n=$((2 * cores)); echo $((n > 8 ? 8 : n)))}"
 if [ "$workers" -gt 0 ]; then
   exec python -m pytest -n "$workers" --dist loadscope "$@"
 fi

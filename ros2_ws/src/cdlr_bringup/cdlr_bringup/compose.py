@@ -4,9 +4,11 @@
 The same node classes as their own executables (cdlr_safety's SupervisorNode, cdlr_control's
 FsmvaNode, cdlr_driver's DriverNode), built in one rclpy context and added to one executor; the
 driver's loop spins it, so a lockstep step runs the driver, the controller and the supervisor in
-one thread with no process hand-over. Their messages still go through rmw and Fast DDS (its
-intra-process delivery: no transport, no receive thread), so every other reader (the launcher's
-monitor, a recorder, RViz) sees the same topics. What it gives up is process isolation: a node
+one thread with no process hand-over. The control loop's streams between the composed nodes (the
+sensor samples, the command, the S_index: loop_streams) are handed over in process as CDR bytes
+(cdlr_common.inprocess: no executor pass per message); every message also goes through rmw and Fast
+DDS, so every other reader (a supervisor apart, the launcher's monitor, a recorder, RViz) sees the
+same topics; the rest (e-stop, brake, /clock, ...) goes through DDS only. What it gives up is process isolation: a node
 that crashes or hangs takes the others with it, and one node's run-time load delays the others.
 For lockstep runs (deterministic: the same summary as separate processes, tested in
 test_compose.py); a wall-clock robot keeps the supervisor in a process of its own.
@@ -68,6 +70,14 @@ def compose_commands(commands: list[tuple[str, list[str]]], chosen=tuple(COMPOSA
     return out
 
 
+def loop_streams(keys) -> list[str]:
+    """The control loop's streams the nodes `keys` publish: between composed nodes they go in process."""
+    from cdlr_common import topics
+    published = {'supervisor': (topics.SAFETY_INDEX,), 'controller': (topics.MOTOR_COMMAND,),
+                 'driver': (topics.ENCODERS, topics.TENSIONS, topics.OPTICAL_POSITION)}
+    return [t for key in keys for t in published[key]]
+
+
 def build_node(key: str):
     module, cls = COMPOSABLE[key]
     return getattr(importlib.import_module(module), cls)()
@@ -87,7 +97,7 @@ def main(argv: list[str] | None = None) -> int:
     the driver's loop (or a plain spin without a driver), shut down cleanly; SIGINT/SIGTERM end it."""
     import rclpy
 
-    from cdlr_common import ParameterError, make_executor, profiling, realtime
+    from cdlr_common import ParameterError, inprocess, make_executor, profiling, realtime
     from cdlr_common.node import install_stop_signals, shut_down
     argv = sys.argv if argv is None else argv
     if {'-h', '--help'} & set(argv[1:argv.index('--ros-args') if '--ros-args' in argv else None]):
@@ -104,6 +114,7 @@ def main(argv: list[str] | None = None) -> int:
     nodes, executor, code = {}, None, 0
     profiler = profiling.enable(PROGRAM)
     try:
+        inprocess.activate(loop_streams(keys))
         for key in keys:
             nodes[key] = build_node(key)
         executor = make_executor()
@@ -135,16 +146,21 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def spin(nodes: dict, executor, should_stop) -> None:
-    """The driver's loop serves every node's callbacks; after its run ends, the peers' last answers."""
+    """The driver's loop serves every node's callbacks (the in-process streams first); after its run ends,
+    the peers' last answers."""
+    from cdlr_common import inprocess
+
+    def serve(timeout):
+        inprocess.serve(executor, timeout)
     driver = nodes.get('driver')
     if driver is None:
         while not should_stop():
-            executor.spin_once(timeout_sec=0.05)
+            serve(0.05)
         return
-    driver.spin(executor, should_stop)
+    driver.spin(executor, should_stop, serve)
     until = time.monotonic() + FINAL_SERVE
     while not should_stop() and time.monotonic() < until:
-        executor.spin_once(timeout_sec=0.01)
+        serve(0.01)
 
 
 if __name__ == '__main__':

@@ -3,7 +3,11 @@
 python-can's `virtual` bus is one process only, and its `udp_multicast` bus sends to a multicast group
 on the machine's network interface (here: not loopback, which has no MULTICAST flag), so frames would
 leave the machine. This bus stays on loopback: each side binds its own port and sends to its peer's,
-as two CAN nodes on one cable would see each other (no loop-back of its own frames).
+as two CAN nodes on one cable would see each other (no loop-back of its own frames). The socket is
+connected to the peer, so the kernel drops every datagram from elsewhere: a port in the kernel's
+ephemeral range can be one that Fast DDS's discovery announces itself to (the loopback profile's
+initial peers, 7400 + 250 domain + 10 + 2 id), and a stray announcement once stopped the bus.
+A datagram that is not one frame is counted (`foreign_datagrams`) and dropped.
 """
 from __future__ import annotations
 
@@ -51,12 +55,14 @@ class LoopbackBus(can.BusABC):
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self._sock.bind((HOST, port))
         self._peer = (HOST, peer_port)
+        self._sock.connect(self._peer)       # receive from the peer only
+        self.foreign_datagrams = 0
         self.channel_info = f'loopback udp {HOST}:{port} -> {peer_port}'
         super().__init__(channel=f'{port}->{peer_port}', **kwargs)
 
     def send(self, msg: can.Message, timeout=None) -> None:
         try:
-            self._sock.sendto(encode_frame(msg), self._peer)
+            self._sock.send(encode_frame(msg))
         except ConnectionRefusedError:       # the peer is not listening (yet): a frame on an empty bus
             pass
         except OSError as exc:
@@ -66,7 +72,13 @@ class LoopbackBus(can.BusABC):
         ready, _, _ = select.select([self._sock], [], [], timeout)
         if not ready:
             return None, False
-        data, _ = self._sock.recvfrom(64)
+        try:
+            data = self._sock.recv(64)
+        except ConnectionRefusedError:       # an earlier frame found the peer not listening (yet)
+            return None, False
+        if len(data) != _FRAME.size:
+            self.foreign_datagrams += 1
+            return None, False
         return decode_frame(data), False
 
     def shutdown(self) -> None:

@@ -4,6 +4,7 @@ The frames go over UDP on 127.0.0.1 (cdlr_canopen.loopback_bus), never off the m
 udp_multicast would send them to a multicast group on the network interface.
 """
 import os
+import socket
 import subprocess
 import sys
 import time
@@ -38,6 +39,27 @@ def test_frames_cross_the_loopback_bus_unchanged():
         b.shutdown()
     m = decode_frame(encode_frame(can.Message(arbitration_id=5, data=b'\x09', timestamp=1.5)))
     assert (m.arbitration_id, bytes(m.data), m.timestamp) == (5, b'\x09', 1.5)
+
+
+def test_datagrams_from_elsewhere_never_reach_the_bus():
+    """A stray datagram on the bus's port (a DDS discovery announcement once) is dropped by the kernel; one
+    from the peer's port that is not a frame is counted and dropped; the frames after it still arrive."""
+    a_port, b_port, stray_port = free_ports(3)
+    a, b = LoopbackBus(a_port, b_port), LoopbackBus(b_port, a_port)
+    stray = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        stray.bind(('127.0.0.1', stray_port))
+        stray.sendto(b'RTPS' + bytes(60), ('127.0.0.1', b_port))
+        a._sock.send(b'short')
+        a.send(can.Message(arbitration_id=0x181, data=[7], is_extended_id=False))
+        got = [b.recv(1.0) for _ in range(2)]
+        frames = [g for g in got if g is not None]
+        assert [(f.arbitration_id, bytes(f.data)) for f in frames] == [(0x181, b'\x07')]
+        assert b.foreign_datagrams == 1
+    finally:
+        stray.close()
+        a.shutdown()
+        b.shutdown()
 
 
 def test_a_master_drives_the_simulated_drives_in_another_process():

@@ -488,11 +488,12 @@ def raw_callback(msg_type, decode, callback, on_error=None):
 
 
 def subscribe(node, msg_type, topic: str, decode, callback, qos, on_error=None):
-    """A subscription that hands `callback` fast views (raw CDR), or rclpy messages when disabled."""
+    """A subscription that hands `callback` fast views (raw CDR), or rclpy messages when disabled; in a composed
+    process a stream its nodes publish comes in process (cdlr_common.inprocess)."""
     if not ENABLED:
         return node.create_subscription(msg_type, topic, callback, qos)
-    return node.create_subscription(msg_type, topic, raw_callback(msg_type, decode, callback, on_error), qos,
-                                    raw=True)
+    from . import inprocess
+    return inprocess.subscribe_raw(node, msg_type, topic, raw_callback(msg_type, decode, callback, on_error), qos)
 
 
 def subscribe_sensor_streams(node, on_encoders, on_tensions, on_tracker, sensor_qos, tracker_qos,

@@ -352,8 +352,9 @@ class FsmvaController:
         self._L0 = [float(v) for v in self.L0]
         self._pulley_frames = None
         if config.pulley_radius > 0:
-            from cdlr_model.pulleys import pulley_frames, pulley_lengths
+            from cdlr_model.pulleys import PulleySet, pulley_frames, pulley_lengths
             self._pulley_frames = np.repeat(pulley_frames(config.pulley_entry), 4, axis=0)
+            self._pulley_set = PulleySet(self.b, self._pulley_frames, config.pulley_radius)
             base = self.L0 if cal is not None else pulley_lengths(self.b, self._pulley_frames, config.pulley_radius,
                                                                   default_home(config))
             self._L0_pulley_base = [float(v) for v in base]
@@ -884,15 +885,14 @@ class FsmvaController:
         stretch = p.stretch_compensation
         pulley = (p.pulley_kinematics or self.calibrated) and self._pulley_frames is not None
         if pulley:
-            from cdlr_model.pulleys import pulley_geometry
-            Lp, up, bp = pulley_geometry(self.b, self._pulley_frames, self.config.pulley_radius, Xcmd)
+            Lp, up, bp = self._pulley_set.geometry(xc, yc, zc)
             L0 = self._L0_pulley
         for i in range(4):
             if pulley:
                 # L over the pulley; u toward the exit point; the free segment's curvature term
-                L = float(Lp[i])
-                ux, uy, uz = (float(v) for v in up[i])
-                Lf = L - self.config.pulley_radius * float(bp[i])
+                L = Lp[i]
+                ux, uy, uz = up[i]
+                Lf = L - self.config.pulley_radius * bp[i]
             else:
                 bx, by, bz = self._b[i]
                 dx, dy, dz = bx - xc, by - yc, bz - zc

@@ -114,8 +114,9 @@ class ForceEstimator:
         # a calibrated robot file: the cables pull toward where they leave the swivelling pulleys
         self._frames = None
         if getattr(config, 'calibration', None) is not None and config.pulley_radius > 0:
-            from cdlr_model.pulleys import pulley_frames
+            from cdlr_model.pulleys import PulleySet, pulley_frames
             self._frames = np.repeat(pulley_frames(config.pulley_entry), len(self._b), axis=0)
+            self._pulley_set = PulleySet(self.b, self._frames, config.pulley_radius)
         self.accel_source = accel_source
         self.diff = SecondOrderDifferentiator(dt, accel_cutoff)
         check_choice('force_filter_order', order, FILTER_ORDERS)
@@ -144,15 +145,14 @@ class ForceEstimator:
         fx = fy = fz = 0.0
         u_pulley = None
         if self._frames is not None:
-            from cdlr_model.pulleys import pulley_geometry
-            u_pulley = pulley_geometry(self.b, self._frames, self.config.pulley_radius, np.asarray(P, dtype=float))[1]
+            u_pulley = self._pulley_set.geometry(px, py, pz)[1]
         for i in range(4):
             bx, by, bz = self._b[i]
             dx, dy, dz = bx - px, by - py, bz - pz
             L = math.sqrt(dx * dx + dy * dy + dz * dz)
             ux, uy, uz = dx / L, dy / L, dz / L
             if u_pulley is not None:
-                ux, uy, uz = (float(v) for v in u_pulley[i])
+                ux, uy, uz = u_pulley[i]
             f = float(tensions[i])
             if el is not None:
                 f += el.stiffness * (L - el.free_length)

@@ -25,7 +25,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64
 
 import cdlr_common as rc
-from cdlr_common import fastcdr, profiling
+from cdlr_common import fastcdr, inprocess, profiling
 
 from .controller import PARAMETERS, RENAMED_PARAMETERS, FsmvaController
 from .gate import FREEZE, ControlGate
@@ -89,7 +89,7 @@ class FsmvaNode(Node):
         q = rc.CONTROL_QOS
         # Real time acts on the newest sample only (a backlog is stale data); lockstep needs every one.
         sensor_q = q if p['lockstep'] else rc.LATEST_QOS
-        self.pub_cmd = self.create_publisher(JointState, rc.MOTOR_COMMAND, q)
+        self.pub_cmd = inprocess.publisher(self, JointState, rc.MOTOR_COMMAND, q)     # composed: in process too
         self.pub_ref = self.create_publisher(PointStamped, rc.REFERENCE, q)
         self.pub_xc = self.create_publisher(PointStamped, rc.COMMANDED_POSITION, q)
         self.pub_force = self.create_publisher(WrenchStamped, rc.INTERACTION_FORCE, q)
@@ -101,8 +101,8 @@ class FsmvaNode(Node):
         fastcdr.subscribe_sensor_streams(self, self.on_encoders, self.on_tensions, self.on_tracker, sensor_q, q,
                                          self.rejected)
         if self.fast:
-            self.create_subscription(Float64, rc.SAFETY_INDEX, lambda b: self.on_index_value(fastcdr.read_float64(b)),
-                                     q, raw=True)
+            inprocess.subscribe_raw(self, Float64, rc.SAFETY_INDEX,
+                                    lambda b: self.on_index_value(fastcdr.read_float64(b)), q)
         else:
             self.create_subscription(Float64, rc.SAFETY_INDEX, self.on_index, q)
         self.create_subscription(Bool, rc.ESTOP, self.on_estop, rc.LATCHED_QOS)

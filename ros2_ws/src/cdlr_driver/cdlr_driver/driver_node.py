@@ -32,7 +32,7 @@ from std_msgs.msg import Bool, Float64, Float64MultiArray
 from std_srvs.srv import Trigger
 
 import cdlr_common as rc
-from cdlr_common import fastcdr, profiling
+from cdlr_common import fastcdr, inprocess, profiling
 from cdlr_sim.patient_params import HARDWARE_PARAMS, hardware_from_params, patient_from_params, patient_params
 from cdlr_sim.sensors import ideal_sensor_config
 
@@ -203,9 +203,10 @@ class DriverNode(Node):
         self._apply_startup_faults(p)
 
         q = rc.CONTROL_QOS
-        self.pub_enc = self.create_publisher(JointState, rc.ENCODERS, q)
-        self.pub_ten = self.create_publisher(JointState, rc.TENSIONS, q)
-        self.pub_opt = self.create_publisher(PointStamped, rc.OPTICAL_POSITION, q)
+        # the streams a composed controller or supervisor reads are also handed over in process
+        self.pub_enc = inprocess.publisher(self, JointState, rc.ENCODERS, q)
+        self.pub_ten = inprocess.publisher(self, JointState, rc.TENSIONS, q)
+        self.pub_opt = inprocess.publisher(self, PointStamped, rc.OPTICAL_POSITION, q)
         self.pub_true = self.create_publisher(PointStamped, rc.TRUE_POSITION, q)
         self.pub_leg = self.create_publisher(PoseArray, rc.LEG, q)
         self.pub_brake = self.create_publisher(Bool, rc.BRAKE, rc.LATCHED_QOS)
@@ -227,7 +228,7 @@ class DriverNode(Node):
                           on_error=lambda buf: self.core._reject('command_size'))
         self.create_subscription(Float64MultiArray, rc.TORQUE_COMMAND, self.on_torque_command, q)
         if self.fast:
-            self.create_subscription(Float64, rc.SAFETY_INDEX, self.on_heartbeat_raw, q, raw=True)
+            inprocess.subscribe_raw(self, Float64, rc.SAFETY_INDEX, self.on_heartbeat_raw, q)
         else:
             self.create_subscription(Float64, rc.SAFETY_INDEX, self.on_heartbeat, q)
         self.create_subscription(Bool, rc.ESTOP, self.on_estop, rc.LATCHED_QOS)
@@ -431,9 +432,13 @@ class DriverNode(Node):
         if core.step_index % self.diag_every == 0:
             self.publish_diagnostics()
 
-    def spin(self, executor, should_stop):
-        """Run the loop of the clock mode (loop.DriverLoop decides when to step) on this executor."""
-        io = LoopIO(serve=lambda timeout: executor.spin_once(timeout_sec=timeout), events=lambda: self.events,
+    def spin(self, executor, should_stop, serve=None):
+        """Run the loop of the clock mode (loop.DriverLoop decides when to step) on this executor; `serve(timeout)`
+        serves one round of callbacks (default: the executor's spin_once; composed: the in-process bus's first)."""
+        if serve is None:
+            def serve(timeout):
+                executor.spin_once(timeout_sec=timeout)
+        io = LoopIO(serve=serve, events=lambda: self.events,
                     advance=self.advance, publish=self.publish_sensors,
                     now_ns=lambda: self.get_clock().now().nanoseconds, sensor_readers=self._sensor_readers,
                     end_run=self.announce_run_end)

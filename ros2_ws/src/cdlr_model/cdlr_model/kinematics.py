@@ -19,7 +19,7 @@ import math
 import numpy as np
 
 from .config import RobotConfig
-from .pulleys import pulley_frames, pulley_geometry
+from .pulleys import PulleySet, pulley_frames, pulley_geometry
 
 
 class KinematicsError(ValueError):
@@ -84,6 +84,9 @@ class Kinematics:
         self.pulley_radius = 0.0 if cal is None else float(config.pulley_radius)
         self.frames = (np.repeat(pulley_frames(config.pulley_entry), self.pulleys.shape[0], axis=0)
                        if self.pulley_radius > 0 else None)
+        self._b = [tuple(row) for row in self.pulleys.tolist()]
+        self._pulley_set = (PulleySet(self.pulleys, self.frames, self.pulley_radius)
+                            if self.frames is not None else None)
         if reference_lengths is None and cal is not None:
             reference_lengths = cal.reference_lengths
         if reference_lengths is None:
@@ -107,6 +110,19 @@ class Kinematics:
     def jacobian(self, P: np.ndarray) -> np.ndarray:
         """J (4x3), dL/dt = J dP/dt."""
         return -self.geometry(P)[0]
+
+    def pose_geometry(self, x: float, y: float, z: float) -> tuple[list, list]:
+        """(L, J) at one pose in plain floats: the lengths and the rows dL_i/dP (Gauss-Newton's path)."""
+        if self._pulley_set is not None:
+            L, u, _ = self._pulley_set.geometry(x, y, z)
+            return L, [(-ux, -uy, -uz) for ux, uy, uz in u]
+        Ls, jac = [], []
+        for bx, by, bz in self._b:
+            dx, dy, dz = bx - x, by - y, bz - z
+            L = math.sqrt(dx * dx + dy * dy + dz * dz)
+            Ls.append(L)
+            jac.append((-dx / L, -dy / L, -dz / L))
+        return Ls, jac
 
     # --- inverse kinematics ------------------------------------------------
     def lengths(self, P: np.ndarray) -> np.ndarray:
@@ -140,6 +156,26 @@ class Kinematics:
         if lengths.shape != (self.pulleys.shape[0],) or not np.all(np.isfinite(lengths)):
             raise KinematicsError(f'forward kinematics needs {self.pulleys.shape[0]} finite lengths, got {lengths!r}')
         P = np.array(guess if guess is not None else self._centroid_guess(), dtype=float)
+        l = lengths.tolist()  # noqa: E741 - the symbol of the equations
+        px, py, pz = P.tolist()
+        # Gauss-Newton in plain floats (3x3 normal equations); lstsq below where J^T J is singular
+        for _ in range(max_iter):
+            try:
+                L, jac = self.pose_geometry(px, py, pz)
+            except (ZeroDivisionError, ValueError):          # P on a pulley (or its axis): lstsq's turn
+                step = None
+            else:
+                step = _normal_step(jac, [a - b for a, b in zip(L, l)])
+            if step is None or not math.isfinite(step[0] + step[1] + step[2]):
+                P = np.array([px, py, pz])
+                break
+            px, py, pz = px - step[0], py - step[1], pz - step[2]
+            if math.sqrt(step[0] * step[0] + step[1] * step[1] + step[2] * step[2]) < tol:
+                return np.array([px, py, pz])
+        else:
+            if math.sqrt(step[0] * step[0] + step[1] * step[1] + step[2] * step[2]) < 1e-9:
+                return np.array([px, py, pz])
+            raise KinematicsError(f'forward kinematics did not converge for lengths {lengths.tolist()}')
         for _ in range(max_iter):
             u, L = self.geometry(P)
             residual = L - lengths
@@ -158,6 +194,34 @@ class Kinematics:
     def _centroid_guess(self) -> np.ndarray:
         c = self.pulleys.mean(axis=0)
         return c - np.array([0.0, 0.0, 0.3])
+
+
+def _normal_step(jac, res):
+    """The Gauss-Newton step (J^T J)^-1 J^T r for rows J_i = dL_i/dP and residuals r_i = L_i - l_i (plain
+    floats, 3x3 cofactors); None when J^T J is singular."""
+    a00 = a01 = a02 = a11 = a12 = a22 = 0.0
+    g0 = g1 = g2 = 0.0
+    for (jx, jy, jz), r in zip(jac, res):
+        a00 += jx * jx
+        a01 += jx * jy
+        a02 += jx * jz
+        a11 += jy * jy
+        a12 += jy * jz
+        a22 += jz * jz
+        g0 += jx * r
+        g1 += jy * r
+        g2 += jz * r
+    c00 = a11 * a22 - a12 * a12
+    c01 = a02 * a12 - a01 * a22
+    c02 = a01 * a12 - a02 * a11
+    c11 = a00 * a22 - a02 * a02
+    c12 = a01 * a02 - a00 * a12
+    c22 = a00 * a11 - a01 * a01
+    det = a00 * c00 + a01 * c01 + a02 * c02
+    if not det > 1e-15:
+        return None
+    return ((c00 * g0 + c01 * g1 + c02 * g2) / det, (c01 * g0 + c11 * g1 + c12 * g2) / det,
+            (c02 * g0 + c12 * g1 + c22 * g2) / det)
 
 
 def default_home(config: RobotConfig) -> np.ndarray:
@@ -184,7 +248,6 @@ class EncoderPoseEstimator:
         self.P = None if initial_guess is None else np.asarray(initial_guess, dtype=float).copy()
         self.iterations = iterations
         self.ea = cable_ea
-        self._b = [tuple(float(v) for v in row) for row in kinematics.pulleys]
 
     def update(self, theta, omega=None, tensions=None) -> tuple[np.ndarray, np.ndarray | None]:
         lengths = self.kin.lengths_from_angles(theta)
@@ -195,58 +258,31 @@ class EncoderPoseEstimator:
             lengths = lengths * (1.0 + np.where(T > 0.0, T, 0.0) / self.ea)
         if self.iterations is None or self.P is None:
             P = self.kin.forward(lengths, self.P)
-        elif self.kin.over_pulleys:
-            P = self._pulley_steps(lengths)
         else:
-            P = self._gauss_newton(lengths)
+            P = self._steps(lengths)
         self.P = P
         if omega is None:
             return P, None
-        J = self.kin.jacobian(P) if self.kin.over_pulleys else jacobian(self.kin.pulleys, P)
-        V, *_ = np.linalg.lstsq(J, -self.kin.r * np.asarray(omega, dtype=float), rcond=None)
-        return P, V
+        # dP/dt = J^+ dL/dt (normal equations; lstsq where J^T J is singular)
+        dL = (-self.kin.r * np.asarray(omega, dtype=float)).tolist()
+        _, jac = self.kin.pose_geometry(*P.tolist())
+        V = _normal_step(jac, dL)
+        if V is None:
+            J = self.kin.jacobian(P) if self.kin.over_pulleys else jacobian(self.kin.pulleys, P)
+            V, *_ = np.linalg.lstsq(J, dL, rcond=None)
+            return P, V
+        return P, np.array(V)
 
-    def _pulley_steps(self, lengths) -> np.ndarray:
-        """`iterations` Gauss-Newton steps of the pulley model from the previous estimate."""
-        P = self.P.copy()
-        for _ in range(self.iterations):
-            u, L = self.kin.geometry(P)
-            step, *_ = np.linalg.lstsq(-u, lengths - L, rcond=None)
-            P = P + step
-        return P if np.all(np.isfinite(P)) else self.P.copy()
-
-    def _gauss_newton(self, lengths) -> np.ndarray:
+    def _steps(self, lengths) -> np.ndarray:
+        """`iterations` Gauss-Newton steps from the previous estimate (plain floats, either model)."""
         l = [float(v) for v in lengths]  # noqa: E741 - the symbol of the equations
         px, py, pz = (float(v) for v in self.P)
         for _ in range(self.iterations):
-            a00 = a01 = a02 = a11 = a12 = a22 = 0.0
-            g0 = g1 = g2 = 0.0
-            for (bx, by, bz), li in zip(self._b, l):
-                dx, dy, dz = bx - px, by - py, bz - pz
-                L = math.sqrt(dx * dx + dy * dy + dz * dz)
-                jx, jy, jz = -dx / L, -dy / L, -dz / L        # dL/dP
-                res = L - li
-                a00 += jx * jx
-                a01 += jx * jy
-                a02 += jx * jz
-                a11 += jy * jy
-                a12 += jy * jz
-                a22 += jz * jz
-                g0 += jx * res
-                g1 += jy * res
-                g2 += jz * res
-            c00 = a11 * a22 - a12 * a12
-            c01 = a02 * a12 - a01 * a22
-            c02 = a01 * a12 - a02 * a11
-            c11 = a00 * a22 - a02 * a02
-            c12 = a01 * a02 - a00 * a12
-            c22 = a00 * a11 - a01 * a01
-            det = a00 * c00 + a01 * c01 + a02 * c02
-            if not det > 1e-15:
+            L, jac = self.kin.pose_geometry(px, py, pz)
+            step = _normal_step(jac, [a - b for a, b in zip(L, l)])
+            if step is None:
                 break
-            px -= (c00 * g0 + c01 * g1 + c02 * g2) / det
-            py -= (c01 * g0 + c11 * g1 + c12 * g2) / det
-            pz -= (c02 * g0 + c12 * g1 + c22 * g2) / det
+            px, py, pz = px - step[0], py - step[1], pz - step[2]
         if math.isfinite(px + py + pz):
             return np.array([px, py, pz])
         return self.P.copy()

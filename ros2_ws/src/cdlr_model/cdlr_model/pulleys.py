@@ -25,6 +25,8 @@ workspace of the CDLR keeps b_xy > 0.3 m.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
@@ -75,3 +77,42 @@ def pulley_geometry(anchors, frames, radius, P):
 def pulley_lengths(anchors, frames, radius, P) -> np.ndarray:
     """Cable lengths (..., n) from each anchor over its pulley to P."""
     return pulley_geometry(anchors, frames, radius, P)[0]
+
+
+class PulleySet:
+    """pulley_geometry for one pose in plain Python floats: the control loop's 1 kHz calls on one pose
+    (a tenth of the vectorised path's time there; test_pulleys checks that both agree)."""
+
+    __slots__ = ('rows',)
+
+    def __init__(self, anchors, frames, radius):
+        A = np.asarray(anchors, dtype=float)
+        R = np.asarray(frames, dtype=float)
+        rp = np.broadcast_to(np.asarray(radius, dtype=float), (A.shape[0],))
+        self.rows = [(tuple(a), tuple(tuple(row) for row in r), float(p))
+                     for a, r, p in zip(A.tolist(), R.tolist(), rp.tolist())]
+
+    def geometry(self, x: float, y: float, z: float):
+        """(L, u, beta) at P = (x, y, z): lists of the lengths, the unit vectors (3-tuples) and the wrap angles."""
+        Ls, us, betas = [], [], []
+        two_pi = 2.0 * math.pi
+        for (ax, ay, az), ((r00, r01, r02), (r10, r11, r12), (r20, r21, r22)), rp in self.rows:
+            dx, dy, dz = x - ax, y - ay, z - az
+            b0 = r00 * dx + r10 * dy + r20 * dz              # R^T (P - A)
+            b1 = r01 * dx + r11 * dy + r21 * dz
+            b2 = r02 * dx + r12 * dy + r22 * dz
+            bxy = math.hypot(b0, b1)
+            q = bxy - rp
+            bm2 = q * q + b2 * b2
+            lf = math.sqrt(bm2 - rp * rp)
+            cb = (lf * b2 - rp * q) / bm2
+            sb = (rp * b2 + lf * q) / bm2
+            beta = math.atan2(sb, cb)
+            if beta < 0.0:
+                beta += two_pi
+            e0, e1, e2 = sb * b0 / bxy, sb * b1 / bxy, cb
+            Ls.append(rp * beta + lf)
+            us.append((-(r00 * e0 + r01 * e1 + r02 * e2), -(r10 * e0 + r11 * e1 + r12 * e2),
+                       -(r20 * e0 + r21 * e1 + r22 * e2)))
+            betas.append(beta)
+        return Ls, us, betas

@@ -309,14 +309,22 @@ def _scalar_fixed_sign(n):
 
 def _scalar_pinv_refined(u, w):
     """A^+ w with one refinement step (see _pinv_apply)."""
-    m = [[sum(ui[a] * ui[b] for ui in u) for b in range(3)] for a in range(3)]
-    cxx = m[1][1] * m[2][2] - m[1][2] ** 2
-    cyy = m[0][0] * m[2][2] - m[0][2] ** 2
-    czz = m[0][0] * m[1][1] - m[0][1] ** 2
-    cxy = m[0][2] * m[1][2] - m[0][1] * m[2][2]
-    cxz = m[0][1] * m[1][2] - m[0][2] * m[1][1]
-    cyz = m[0][1] * m[0][2] - m[0][0] * m[1][2]
-    det = m[0][0] * cxx + m[0][1] * cxy + m[0][2] * cxz
+    # A A^T, summed cable by cable from 0.0 (the order of sum() over a generator, without its cost)
+    m00 = m01 = m02 = m11 = m12 = m22 = 0.0
+    for ux, uy, uz in u:
+        m00 += ux * ux
+        m01 += ux * uy
+        m02 += ux * uz
+        m11 += uy * uy
+        m12 += uy * uz
+        m22 += uz * uz
+    cxx = m11 * m22 - m12 ** 2
+    cyy = m00 * m22 - m02 ** 2
+    czz = m00 * m11 - m01 ** 2
+    cxy = m02 * m12 - m01 * m22
+    cxz = m01 * m12 - m02 * m11
+    cyz = m01 * m02 - m00 * m12
+    det = m00 * cxx + m01 * cxy + m02 * cxz
 
     def pinv(r):
         yx = (cxx * r[0] + cxy * r[1] + cxz * r[2]) / det
@@ -325,8 +333,12 @@ def _scalar_pinv_refined(u, w):
         return [ui[0] * yx + ui[1] * yy + ui[2] * yz for ui in u]
 
     T0 = pinv(w)
-    r = [w[c] - sum(ti * ui[c] for ti, ui in zip(T0, u)) for c in range(3)]
-    return [a + b for a, b in zip(T0, pinv(r))]
+    rx, ry, rz = 0.0, 0.0, 0.0
+    for ti, (ux, uy, uz) in zip(T0, u):
+        rx += ti * ux
+        ry += ti * uy
+        rz += ti * uz
+    return [a + b for a, b in zip(T0, pinv([w[0] - rx, w[1] - ry, w[2] - rz]))]
 
 
 def _scalar_bounded_min_variance(T0, n, t_min, t_max):

@@ -93,6 +93,20 @@ def test_the_estimator_tracks_on_the_calibrated_model():
     assert np.allclose(got, P, atol=1e-8) and np.allclose(V, [0.4, -0.3, 0.2], atol=1e-8)
 
 
+def test_a_pulley_step_is_the_least_squares_gauss_newton_step():
+    """The estimator's one-pose step (normal equations in floats) equals numpy's lstsq step of the pulley model."""
+    cfg = config_from_dict(_calibrated())
+    kin = Kinematics(cfg)
+    P = default_home(cfg) + np.array([0.01, -0.02, 0.015])
+    start = P + np.array([2e-3, -1e-3, 3e-3])
+    lengths = kin.lengths(P)
+    u, L = kin.geometry(start)
+    step, *_ = np.linalg.lstsq(-u, lengths - L, rcond=None)
+    est = EncoderPoseEstimator(kin, start, iterations=1)
+    got, _ = est.update(kin.drum_angles(P))
+    assert np.allclose(got, start + step, rtol=0, atol=1e-13)
+
+
 def test_a_bare_file_name_finds_a_packaged_robot_file(tmp_path, monkeypatch):
     from cdlr_model.config import DEFAULT_CONFIG_PATH, load_config, resolve_config_path
     monkeypatch.chdir(tmp_path)

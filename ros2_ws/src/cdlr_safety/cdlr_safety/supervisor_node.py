@@ -30,7 +30,7 @@ from std_msgs.msg import Bool, Float64
 from std_srvs.srv import Trigger
 
 import cdlr_common as rc
-from cdlr_common import fastcdr, profiling
+from cdlr_common import fastcdr, inprocess, profiling
 
 from .index import SafetyEvaluator
 from .supervision import SafetySupervisor, SensorReadings, SupervisorLimits
@@ -141,7 +141,7 @@ class SupervisorNode(Node):
         q = rc.CONTROL_QOS
         # Real time acts on the newest sample only (a backlog is stale data); lockstep needs every one.
         sensor_q = q if p['lockstep'] else rc.LATEST_QOS
-        self.pub_index = self.create_publisher(Float64, rc.SAFETY_INDEX, q)
+        self.pub_index = inprocess.publisher(self, Float64, rc.SAFETY_INDEX, q)       # composed: in process too
         self.pub_diag = self.create_publisher(DiagnosticArray, rc.SAFETY_DIAGNOSTICS, rc.STATUS_QOS)
         self.pub_estop = self.create_publisher(Bool, rc.ESTOP, rc.LATCHED_QOS)
         self.sync = rc.StampSync(self.on_sample, exact=p['sync_mode'] == 'exact')
@@ -155,8 +155,8 @@ class SupervisorNode(Node):
             # no acknowledgements or repairs asked of the controller's reliable writer: a lost command is
             # followed by the next within a period)
             watch_q = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
-            self.create_subscription(JointState, rc.MOTOR_COMMAND, lambda buf: self.stream_arrived('controller'),
-                                     watch_q, raw=True)
+            inprocess.subscribe_raw(self, JointState, rc.MOTOR_COMMAND, lambda buf: self.stream_arrived('controller'),
+                                    watch_q)
         self.last_evaluated = None         # (t, verdict, P, speed) of the last sample, for a diagnostics without one
         self.create_service(Trigger, rc.SAFETY_RESET, self.on_reset)
         self.driver_reset = self.create_client(Trigger, rc.DRIVER_RESET)

@@ -8,7 +8,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from cdlr_model.config import ConfigError, default_config
-from cdlr_model.pulleys import pulley_frames, pulley_geometry, pulley_lengths
+from cdlr_model.pulleys import PulleySet, pulley_frames, pulley_geometry, pulley_lengths
 from cdlr_sim import plant as plant_module
 from cdlr_sim.fidelity import BLOCKS, SPECS, draw_true_robot, load_hardware
 from cdlr_sim.plant import Plant, drum_friction, pulley_efficiency_factor
@@ -102,6 +102,20 @@ def test_pulley_wrap_angle_equals_the_published_formula():
             ref = math.acos(lf / BM) + math.acos(b[2] / BM)
             assert beta[i] == pytest.approx(ref, abs=1e-12)
             assert L[i] == pytest.approx(rp * ref + lf, abs=1e-12)
+
+
+@pytest.mark.parametrize('entry', [[0, 0, 1], [0.3, -0.5, 0.8]])
+@pytest.mark.parametrize('rp', [0.0, 0.025, [0.02, 0.025, 0.03, 0.035]])
+def test_one_pose_pulley_geometry_equals_the_vectorised_one(entry, rp):
+    """PulleySet (plain floats, the control loop's path) against pulley_geometry, pose by pose."""
+    cfg = default_config()
+    frames = np.repeat(pulley_frames(entry), 4, axis=0)
+    one = PulleySet(cfg.pulleys, frames, rp)
+    for P in _random_poses(30, 5):
+        L, u, beta = pulley_geometry(cfg.pulleys, frames, rp, P)
+        L1, u1, beta1 = one.geometry(*P.tolist())
+        assert np.allclose(L1, L, rtol=0, atol=1e-14) and np.allclose(u1, u, rtol=0, atol=1e-14)
+        assert np.allclose(beta1, beta, rtol=0, atol=1e-14)
 
 
 def test_plant_with_pulleys_uses_the_pulley_lengths_and_starts_in_equilibrium():
