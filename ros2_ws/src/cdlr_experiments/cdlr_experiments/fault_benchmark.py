@@ -289,10 +289,12 @@ def bag_summary(path: str, steps: int, brake_ns: int | None) -> dict:
 
 # ---- one run -------------------------------------------------------------------
 def run_fault(name: str, domain_id: int, workdir: str, record: bool = False, fault_at: float = 1.5,
-              after: float = 0.6, max_after_wall: float = 20.0, preset: str = 'ideal') -> FaultResult:
+              after: float = 0.6, max_after_wall: float = 20.0, preset: str = 'ideal',
+              compose: bool = False) -> FaultResult:
     """One run of a scenario; the fault is injected at simulated time fault_at (the limb moving at
     ~15 mm/s), the run goes on for `after` simulated s after the brake (at most max_after_wall
-    wall s: a killed peer makes every lockstep step wait lockstep_wait_timeout)."""
+    wall s: a killed peer makes every lockstep step wait lockstep_wait_timeout). `compose`: the graph's
+    nodes in one process (cdlr_bringup.compose; not for the kill scenarios)."""
     sc = SCENARIOS[name]
     os.makedirs(workdir, exist_ok=True)
     stats_file = os.path.join(workdir, f'{name}_driver_stats.json')
@@ -303,7 +305,7 @@ def run_fault(name: str, domain_id: int, workdir: str, record: bool = False, fau
         shutil.rmtree(bag_dir)
     recorder = start_recorder(domain_id, bag_dir) if record else None
     try:
-        run = _run_graph(sc, domain_id, overrides, recorder, fault_at, after, max_after_wall, preset)
+        run = _run_graph(sc, domain_id, overrides, recorder, fault_at, after, max_after_wall, preset, compose)
     finally:
         if recorder is not None:
             stop_recorder(recorder)
@@ -341,7 +343,7 @@ class _GraphRunOutcome:
 
 
 def _run_graph(sc: Scenario, domain_id: int, overrides: dict, recorder, fault_at: float, after: float,
-               max_after_wall: float, preset: str) -> _GraphRunOutcome:
+               max_after_wall: float, preset: str, compose: bool = False) -> _GraphRunOutcome:
     """Start the graph, wait until it runs, inject the fault at fault_at, run on `after` s past the brake."""
     from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import PointStamped
@@ -354,7 +356,8 @@ def _run_graph(sc: Scenario, domain_id: int, overrides: dict, recorder, fault_at
     topics = {rc.TRUE_POSITION: PointStamped, rc.SAFETY_INDEX: Float64, rc.SAFETY_DIAGNOSTICS: DiagnosticArray,
               rc.DRIVER_DIAGNOSTICS: DiagnosticArray, rc.ENCODERS: JointState, rc.REFERENCE: PointStamped}
     latched = {rc.ESTOP: Bool, rc.BRAKE: Bool}
-    graph = GraphRun(domain_id, SESSION, overrides, topics=topics, latched_topics=latched, preset=preset)
+    graph = GraphRun(domain_id, SESSION, overrides, topics=topics, latched_topics=latched, preset=preset,
+                     compose=compose)
     stop_threshold = supervisor_stop_threshold(graph.params)
 
     def recorder_died():

@@ -71,6 +71,17 @@ def test_fault_ends_as_expected(name, domain_id, tmp_path):
         assert counts.get('/cdlr/safety/index', 0) >= steps - 1, (counts, steps)
 
 
+def test_a_second_commander_brakes_a_composed_driver_too(domain_id, tmp_path):
+    """Composed, the driver takes its commands from its own process (cdlr_common.inprocess) and never
+    applies the intruder's; its count of the graph's command publishers still brakes and names it."""
+    r = run_fault('second_commander', domain_id, str(tmp_path), compose=True)
+    assert r.braked and 'multiple_commanders' in r.driver_reasons, r.logs
+    named = ' '.join(r.shared_input_publishers.get('multiple_commanders', []))
+    assert '/cdlr_test_probe (gid ' in named and '/cdlr_fsmva (gid ' in named, (named, r.logs)
+    assert r.displacement_mm is not None and r.displacement_mm < DEFAULT_DISPLACEMENT_MM
+    assert set(r.exit_codes.values()) == {0}, r.exit_codes
+
+
 def test_fault_model_validation_and_effects():
     """The ROS-free fault models: NaN burst window, freezes, occlusion, bad target refused."""
     import numpy as np

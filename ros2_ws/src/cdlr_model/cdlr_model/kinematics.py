@@ -19,6 +19,7 @@ import math
 import numpy as np
 
 from .config import RobotConfig
+from .linalg3 import least_squares_step
 from .pulleys import PulleySet, pulley_frames, pulley_geometry
 
 
@@ -165,7 +166,7 @@ class Kinematics:
             except (ZeroDivisionError, ValueError):          # P on a pulley (or its axis): lstsq's turn
                 step = None
             else:
-                step = _normal_step(jac, [a - b for a, b in zip(L, l)])
+                step = least_squares_step(jac, [a - b for a, b in zip(L, l)])
             if step is None or not math.isfinite(step[0] + step[1] + step[2]):
                 P = np.array([px, py, pz])
                 break
@@ -194,34 +195,6 @@ class Kinematics:
     def _centroid_guess(self) -> np.ndarray:
         c = self.pulleys.mean(axis=0)
         return c - np.array([0.0, 0.0, 0.3])
-
-
-def _normal_step(jac, res):
-    """The Gauss-Newton step (J^T J)^-1 J^T r for rows J_i = dL_i/dP and residuals r_i = L_i - l_i (plain
-    floats, 3x3 cofactors); None when J^T J is singular."""
-    a00 = a01 = a02 = a11 = a12 = a22 = 0.0
-    g0 = g1 = g2 = 0.0
-    for (jx, jy, jz), r in zip(jac, res):
-        a00 += jx * jx
-        a01 += jx * jy
-        a02 += jx * jz
-        a11 += jy * jy
-        a12 += jy * jz
-        a22 += jz * jz
-        g0 += jx * r
-        g1 += jy * r
-        g2 += jz * r
-    c00 = a11 * a22 - a12 * a12
-    c01 = a02 * a12 - a01 * a22
-    c02 = a01 * a12 - a02 * a11
-    c11 = a00 * a22 - a02 * a02
-    c12 = a01 * a02 - a00 * a12
-    c22 = a00 * a11 - a01 * a01
-    det = a00 * c00 + a01 * c01 + a02 * c02
-    if not det > 1e-15:
-        return None
-    return ((c00 * g0 + c01 * g1 + c02 * g2) / det, (c01 * g0 + c11 * g1 + c12 * g2) / det,
-            (c02 * g0 + c12 * g1 + c22 * g2) / det)
 
 
 def default_home(config: RobotConfig) -> np.ndarray:
@@ -266,7 +239,7 @@ class EncoderPoseEstimator:
         # dP/dt = J^+ dL/dt (normal equations; lstsq where J^T J is singular)
         dL = (-self.kin.r * np.asarray(omega, dtype=float)).tolist()
         _, jac = self.kin.pose_geometry(*P.tolist())
-        V = _normal_step(jac, dL)
+        V = least_squares_step(jac, dL)
         if V is None:
             J = self.kin.jacobian(P) if self.kin.over_pulleys else jacobian(self.kin.pulleys, P)
             V, *_ = np.linalg.lstsq(J, dL, rcond=None)
@@ -279,7 +252,7 @@ class EncoderPoseEstimator:
         px, py, pz = (float(v) for v in self.P)
         for _ in range(self.iterations):
             L, jac = self.kin.pose_geometry(px, py, pz)
-            step = _normal_step(jac, [a - b for a, b in zip(L, l)])
+            step = least_squares_step(jac, [a - b for a, b in zip(L, l)])
             if step is None:
                 break
             px, py, pz = px - step[0], py - step[1], pz - step[2]

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .config import ELASTIC_SIGNS, RobotConfig
+from .linalg3 import gram_cofactors
 
 # |n_raw| = sqrt(det(A A^T)) below this: the cable directions do not span 3-D.
 _RANK_EPS = 1e-10
@@ -309,22 +310,7 @@ def _scalar_fixed_sign(n):
 
 def _scalar_pinv_refined(u, w):
     """A^+ w with one refinement step (see _pinv_apply)."""
-    # A A^T, summed cable by cable from 0.0 (the order of sum() over a generator, without its cost)
-    m00 = m01 = m02 = m11 = m12 = m22 = 0.0
-    for ux, uy, uz in u:
-        m00 += ux * ux
-        m01 += ux * uy
-        m02 += ux * uz
-        m11 += uy * uy
-        m12 += uy * uz
-        m22 += uz * uz
-    cxx = m11 * m22 - m12 ** 2
-    cyy = m00 * m22 - m02 ** 2
-    czz = m00 * m11 - m01 ** 2
-    cxy = m02 * m12 - m01 * m22
-    cxz = m01 * m12 - m02 * m11
-    cyz = m01 * m02 - m00 * m12
-    det = m00 * cxx + m01 * cxy + m02 * cxz
+    cxx, cxy, cxz, cyy, cyz, czz, det = gram_cofactors(u)      # (A A^T)^-1 = C / det
 
     def pinv(r):
         yx = (cxx * r[0] + cxy * r[1] + cxz * r[2]) / det
