@@ -97,6 +97,9 @@ def test_transient_fault_stop_is_reset_only_after_safe_time(domain_id):
         assert g.spin_until(lambda: latest(g, rc.BRAKE) is True, 10), g.logs()
         g.spin_until(lambda: last_safety_kv(g).get('stop_condition'), 5)
         assert last_safety_kv(g)['stop_condition'] == 'non_finite_input'
+        # the burst's tail may still be in the supervisor's queue (a loaded run refused the reset as 'still
+        # unsafe (non_finite_input)'): wait until its newest verdict is sane, then the safe time is what is short
+        assert g.spin_until(lambda: last_safety_kv(g).get('violations') == '', 10), g.logs()
         response = g.call(Trigger, rc.SAFETY_RESET)
         assert not response.success, response.message      # not safe for long enough yet
         assert 'required' in response.message, response.message
