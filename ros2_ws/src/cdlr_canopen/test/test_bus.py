@@ -210,11 +210,15 @@ def test_a_master_that_stops_stepping_is_braked_by_the_drives_rpdo_deadline(bus_
     hold = released(sim, master)
     master.step(hold)
     stopped = time.monotonic()
+    # each drive's deadline runs from its last RPDO's arrival, which precedes step()'s return by the TPDO
+    # wait (a loaded clean-clone run: 15 ms, so timing from `stopped` read 0.985 s)
+    last_rpdo = max(d.rpdo_seen for d in sim.drives)
+    assert last_rpdo <= stopped
     while sim.all_braked_since() is None and time.monotonic() - stopped < 2.0:
         time.sleep(0.001)
-    seconds = sim.all_braked_since() - stopped
+    seconds = sim.all_braked_since() - last_rpdo
     assert all(d.state == 'FAULT' and d.error_code == 0x8250 for d in sim.drives)
-    assert TIMING.rpdo_timeout - 0.01 < seconds < TIMING.rpdo_timeout + 0.2, seconds
+    assert TIMING.rpdo_timeout < seconds < TIMING.rpdo_timeout + 0.2, seconds
     master.step(hold)
     assert ('rpdo_timeout', 1) in reasons(master) and master.braked
     assert master.reset() and master.release()
