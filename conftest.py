@@ -5,14 +5,17 @@ import os
 
 import pytest
 
-# Modules that run whole graphs, heaviest first (serial seconds on the 2-core VM, docs/testing.md#time).
-# scripts/test.sh runs the suite on several workers (pytest-xdist, `--dist loadscope`: a module's tests
-# stay on one worker, its module fixtures run once): these modules start first and the fast unit-test
-# modules fill in behind them. Only the order matters.
-HEAVY_FIRST = ('test_fault_injection', 'test_experiments', 'test_bag_replay_supervisor', 'test_graph_closed_loop',
-               'test_soak', 'test_viz', 'test_safety_stop', 'test_maps_cli', 'test_hand_start',
-               'test_graph_optimized', 'test_example_user_test', 'test_fidelity_graph', 'test_bag_record',
-               'test_bag_play', 'test_launcher')
+# Modules that run whole graphs, heaviest first (worker seconds of a 4-worker clean run on the 2-core
+# VM, 2026-12-24: fault injection 228, the experiment runner 186, canopen graph 76, bag replay 73, ...).
+# scripts/test.sh runs the suite on several workers (pytest-xdist, `--dist loadscope
+# --no-loadscope-reorder`: a module's tests, or a class's, stay on one worker, its fixtures run once,
+# and the modules go out in this order): these start first, the fast unit-test modules fill in behind.
+HEAVY_FIRST = ('test_fault_injection', 'test_experiments', 'test_canopen_graph', 'test_bag_replay_supervisor',
+               'test_graph_closed_loop', 'test_viz', 'test_compose', 'test_safety_stop', 'test_session_isolation',
+               'test_maps_cli', 'test_hand_start', 'test_soak', 'test_closed_loop', 'test_graph_contract',
+               'test_fidelity_graph', 'test_bag_play', 'test_example_user_test', 'test_bag_record',
+               'test_error_budget', 'test_calibration_graph', 'test_launcher', 'test_estimator',
+               'test_transport_loopback', 'test_simdata', 'test_session_end', 'test_bus', 'test_sweep')
 
 
 def pytest_collection_modifyitems(config, items):

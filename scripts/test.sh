@@ -4,7 +4,9 @@
 # The suite runs on two pytest-xdist workers per core (at most 8; CDLR_TEST_WORKERS=N to choose,
 # 0 for a single process): the DDS tests reserve their own domains, and a graph test keeps about
 # one core busy at most (discovery, the lockstep hand-over between processes wait on each other),
-# so one worker per core left the machine half idle (docs/testing.md#time).
+# so one worker per core left the machine half idle (docs/testing.md#time). --no-loadscope-reorder:
+# the modules go out in conftest.py's order (heaviest first), not xdist's (most tests first), which
+# started the longest modules late and left one worker running them alone at the end.
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 bash "$ROOT/scripts/bootstrap.sh"
@@ -15,6 +17,6 @@ cd "$ROOT"
 cores="$(OMP_NUM_THREADS='' OMP_THREAD_LIMIT='' nproc)"
 workers="${CDLR_TEST_WORKERS:-$(n=$((2 * cores)); echo $((n > 8 ? 8 : n)))}"
 if [ "$workers" -gt 0 ]; then
-  exec python -m pytest -n "$workers" --dist loadscope "$@"
+  exec python -m pytest -n "$workers" --dist loadscope --no-loadscope-reorder "$@"
 fi
 exec python -m pytest "$@"

@@ -506,14 +506,15 @@ def _stop_txt(r):
     return 'no'
 
 
-def write_reports(out: str, runs=None, reanalyze: bool = False) -> str:
+def write_reports(out: str, runs=None, reanalyze: bool = False, animation: bool = True) -> str:
     """Per-run reports (re-reading each bag for the plots) and the summary, in out/report/.
 
-    reanalyze: recompute each metrics/NAME.json from its bag first (keeping name, label, wall_s)."""
+    reanalyze: recompute each metrics/NAME.json from its bag first (keeping name, label, wall_s).
+    animation: False skips the GIFs (the slowest part of a report, several CPU seconds each)."""
     rdir = os.path.join(out, 'report')
     os.makedirs(rdir, exist_ok=True)
     results = {}
-    animated = _animated(out, runs)
+    animated = _animated(out, runs) if animation else set()
     for fn in sorted(glob.glob(os.path.join(out, 'metrics', '*.json'))):
         with open(fn, encoding='utf-8') as f:
             res = json.load(f)

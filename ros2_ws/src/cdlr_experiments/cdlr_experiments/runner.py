@@ -1,8 +1,9 @@
 """``experiments``: run the reference experiments through the real graph, analyse the bags, report.
 
     experiments run [NAME ...|all|e1|e2] --out DIR [--duration-scale F] [--quick] [--jobs 1|2] [--separate]
+                    [--no-animation]
     experiments analyze BAG_DIR [--experiment e1|e2] [--json F] [--report DIR]
-    experiments report DIR [--reanalyze]   # (re)write the reports from DIR/metrics/*.json and the bags
+    experiments report DIR [--reanalyze] [--no-animation]   # (re)write the reports from DIR/metrics/*.json and the bags
     experiments list
 
 ``run`` starts, per experiment, the graph launcher (``cdlr_bringup graph SESSION --record``) as a
@@ -183,7 +184,8 @@ def _domain_ids(n):
 
 def run_experiments(exps, out: str, duration_scale: float = 1.0, quick: bool = False, jobs: int = 1,
                     report: bool = True, stream=sys.stdout, durations: dict | None = None,
-                    strict_timeouts: bool = False, preset: str | None = 'ideal', compose: bool = True) -> list[Run]:
+                    strict_timeouts: bool = False, preset: str | None = 'ideal', compose: bool = True,
+                    animation: bool = True) -> list[Run]:
     """Run, analyse and report; returns the Run objects (status, metrics, error).
 
     compose: supervisor, controller and driver in one process (`graph --compose`; lockstep gives the same
@@ -191,6 +193,8 @@ def run_experiments(exps, out: str, duration_scale: float = 1.0, quick: bool = F
 
     preset: the true robot and patient of every run (cdlr_sim.presets; default ideal: the catalog
     reproduces the papers' set-ups as documented in docs/experiments.md; None: each session's own).
+
+    animation: False writes the reports without their GIFs.
     """
     os.makedirs(out, exist_ok=True)
     runs = []
@@ -242,7 +246,7 @@ def run_experiments(exps, out: str, duration_scale: float = 1.0, quick: bool = F
         print(file=stream)
     if report:
         from .report import write_reports
-        path = write_reports(out, runs=runs)
+        path = write_reports(out, runs=runs, animation=animation)
         print(f'reports: {path}', file=stream)
     return runs
 
@@ -255,7 +259,7 @@ def _cmd_run(args) -> int:
         return 2
     runs = run_experiments(exps, args.out, args.duration_scale, args.quick, args.jobs, report=not args.no_report,
                            strict_timeouts=args.strict_timeouts, preset=args.preset or None,
-                           compose=not args.separate)
+                           compose=not args.separate, animation=not args.no_animation)
     failed = [r for r in runs if r.status != 'done']
     for r in failed:
         print(f'FAILED {r.exp.name}: {r.error}', file=sys.stderr)
@@ -285,7 +289,7 @@ def _cmd_analyze(args) -> int:
 
 def _cmd_report(args) -> int:
     from .report import write_reports
-    print(f'reports: {write_reports(args.dir, reanalyze=args.reanalyze)}')
+    print(f'reports: {write_reports(args.dir, reanalyze=args.reanalyze, animation=not args.no_animation)}')
     return 0
 
 
@@ -305,6 +309,7 @@ def main(argv=None) -> int:
     p.add_argument('--quick', action='store_true', help=f'short runs: at most {QUICK_DURATION} s')
     p.add_argument('--jobs', type=int, default=1, choices=(1, 2), help='runs at a time (2 cores: at most 2)')
     p.add_argument('--no-report', action='store_true', help='skip the Markdown/PNG reports')
+    p.add_argument('--no-animation', action='store_true', help='reports without the GIFs (faster)')
     p.add_argument('--preset', default='ideal', choices=('ideal', 'paper', 'realistic', ''),
                    help="true robot and patient of every run (docs/fidelity.md; default ideal, '' = each session's)")
     p.add_argument('--strict-timeouts', action='store_true',
@@ -322,6 +327,7 @@ def main(argv=None) -> int:
     p = sub.add_parser('report', help='(re)write the reports of a run directory')
     p.add_argument('dir')
     p.add_argument('--reanalyze', action='store_true', help='recompute metrics/*.json from the bags first')
+    p.add_argument('--no-animation', action='store_true', help='without the GIFs (faster)')
     p.set_defaults(func=_cmd_report)
     p = sub.add_parser('list', help='the catalog')
     p.set_defaults(func=_cmd_list)

@@ -22,8 +22,39 @@ RECORDED = {'cable_break', 'nan_tensions', 'garbage_command', 'controller_killed
 DEFAULT_DISPLACEMENT_MM = 5.0
 
 
-@pytest.mark.parametrize('name', list(SCENARIOS))
-def test_fault_ends_as_expected(name, domain_id, tmp_path):
+# Two classes, so that pytest-xdist (--dist loadscope) runs the halves on two workers: faults of the
+# robot and its sensors, and faults of the graph's peers and inputs.
+ROBOT_FAULTS = [n for n, sc in SCENARIOS.items() if sc.kind in ('param', 'trajectory')]
+GRAPH_FAULTS = [n for n in SCENARIOS if n not in ROBOT_FAULTS]
+
+
+class TestFaultsOfTheRobotAndItsSensors:
+    @pytest.mark.parametrize('name', ROBOT_FAULTS)
+    def test_fault_ends_as_expected(self, name, domain_id, tmp_path):
+        check_fault_ends_as_expected(name, domain_id, tmp_path)
+
+
+class TestFaultsOfThePeersAndInputs:
+    @pytest.mark.parametrize('name', GRAPH_FAULTS)
+    def test_fault_ends_as_expected(self, name, domain_id, tmp_path):
+        check_fault_ends_as_expected(name, domain_id, tmp_path)
+
+    def test_a_second_commander_brakes_a_composed_driver_too(self, domain_id, tmp_path):
+        """Composed, the driver takes its commands from its own process (cdlr_common.inprocess) and never
+        applies the intruder's; its count of the graph's command publishers still brakes and names it."""
+        r = run_fault('second_commander', domain_id, str(tmp_path), compose=True)
+        assert r.braked and 'multiple_commanders' in r.driver_reasons, r.logs
+        named = ' '.join(r.shared_input_publishers.get('multiple_commanders', []))
+        assert '/cdlr_test_probe (gid ' in named and '/cdlr_fsmva (gid ' in named, (named, r.logs)
+        assert r.displacement_mm is not None and r.displacement_mm < DEFAULT_DISPLACEMENT_MM
+        assert set(r.exit_codes.values()) == {0}, r.exit_codes
+
+
+def test_the_two_classes_run_every_scenario():
+    assert sorted(ROBOT_FAULTS + GRAPH_FAULTS) == sorted(SCENARIOS) and ROBOT_FAULTS and GRAPH_FAULTS
+
+
+def check_fault_ends_as_expected(name, domain_id, tmp_path):
     sc = SCENARIOS[name]
     r = run_fault(name, domain_id, str(tmp_path), record=name in RECORDED)
     summary = (f'{name}: braked {r.braked} after {r.fault_to_brake_ms} ms sim ({r.fault_to_brake_wall_ms} ms wall), '
@@ -70,16 +101,6 @@ def test_fault_ends_as_expected(name, domain_id, tmp_path):
         # the supervisor answers every sample (the controller skips those it rejects, e.g. NaN tensions)
         assert counts.get('/cdlr/safety/index', 0) >= steps - 1, (counts, steps)
 
-
-def test_a_second_commander_brakes_a_composed_driver_too(domain_id, tmp_path):
-    """Composed, the driver takes its commands from its own process (cdlr_common.inprocess) and never
-    applies the intruder's; its count of the graph's command publishers still brakes and names it."""
-    r = run_fault('second_commander', domain_id, str(tmp_path), compose=True)
-    assert r.braked and 'multiple_commanders' in r.driver_reasons, r.logs
-    named = ' '.join(r.shared_input_publishers.get('multiple_commanders', []))
-    assert '/cdlr_test_probe (gid ' in named and '/cdlr_fsmva (gid ' in named, (named, r.logs)
-    assert r.displacement_mm is not None and r.displacement_mm < DEFAULT_DISPLACEMENT_MM
-    assert set(r.exit_codes.values()) == {0}, r.exit_codes
 
 
 def test_fault_model_validation_and_effects():
