@@ -67,7 +67,10 @@ def test_replayed_sensors_reproduce_index_and_estop(tmp_path, domain_id):
 
     replay_domain = allocate_domain_id()    # a second reserved domain: the replay must not see the recording's graph
     sup = NodeProcess('cdlr_safety', 'supervisor', replay_domain,
-                      params={'lockstep': True, 'use_sim_time': True, 'sensor_timeout': 5.0})
+                      # every sample kept until evaluated: the player does not wait for the supervisor (a
+                      # loaded clean-clone run lost 241 of 4001 samples in the default 50-deep queues)
+                      params={'lockstep': True, 'use_sim_time': True, 'sensor_timeout': 5.0,
+                              'sensor_queue_depth': 10000})
     try:
         with probe_node(replay_domain) as probe:
             from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -79,7 +82,8 @@ def test_replayed_sensors_reproduce_index_and_estop(tmp_path, domain_id):
             assert spin_until(probe, lambda: probe.count_publishers(rc.SAFETY_INDEX) > 0, 30), sup.output()
             play = subprocess.Popen([resolve_executable('cdlr_bag', 'play'), bag, '--topics', *SENSORS,
                                      '--clock', '200', '--wait-for-subscribers', '20', '-q',
-                                     # half speed, deep queues: a starved supervisor must not lose samples
+                                     # half speed, deep queues on both sides: a starved supervisor must not
+                                     # lose samples
                                      '--rate', '0.5', '--qos-depth', '1000'],
                                     env=ros_env(replay_domain), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                     text=True)

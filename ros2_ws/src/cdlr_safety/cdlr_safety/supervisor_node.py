@@ -44,6 +44,10 @@ PARAMS = [
     *rc.REALTIME_PARAMS,
     rc.Param('initial_position', [0.25, 0.84, 0.37992], 'start pose of P (m): first guess of the encoder kinematics'),
     rc.Param('lockstep', False, 'lockstep simulation: evaluate every sample (else only the newest)'),
+    rc.Param('sensor_queue_depth', 50, 'lockstep: samples each sensor subscription keeps until evaluated (a '
+             'lockstep driver waits for every answer; a bag played into the supervisor does not: as deep as the '
+             'bag, so that a starved supervisor evaluates every sample late instead of losing some)',
+             lo=1, hi=1000000),
     rc.Param('sync_mode', 'exact', 'exact: pair encoders and tensions with equal stamps; latest: use latest tensions',
              choices=('exact', 'latest')),
     rc.Param('sensor_timeout', 0.5, 'stop when encoders or tensions are silent this long (wall s; above the '
@@ -140,15 +144,18 @@ class SupervisorNode(Node):
 
         q = rc.CONTROL_QOS
         # Real time acts on the newest sample only (a backlog is stale data); lockstep needs every one.
-        sensor_q = q if p['lockstep'] else rc.LATEST_QOS
+        deep = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=p['sensor_queue_depth'],
+                          reliability=ReliabilityPolicy.RELIABLE, durability=q.durability)
+        sensor_q = deep if p['lockstep'] else rc.LATEST_QOS
+        tracker_q = deep if p['lockstep'] else q
         self.pub_index = inprocess.publisher(self, Float64, rc.SAFETY_INDEX, q)       # composed: in process too
         self.pub_diag = self.create_publisher(DiagnosticArray, rc.SAFETY_DIAGNOSTICS, rc.STATUS_QOS)
         self.pub_estop = self.create_publisher(Bool, rc.ESTOP, rc.LATCHED_QOS)
         self.sync = rc.StampSync(self.on_sample, exact=p['sync_mode'] == 'exact')
         # the hot streams as CDR bytes (cdlr_common.fastcdr; the same bytes rclpy would write)
         self.fast = fastcdr.ENABLED
-        fastcdr.subscribe_sensor_streams(self, self.on_encoders, self.on_tensions, self.on_tracker, sensor_q, q,
-                                         self.rejected)
+        fastcdr.subscribe_sensor_streams(self, self.on_encoders, self.on_tensions, self.on_tracker, sensor_q,
+                                         tracker_q, self.rejected)
         self.create_subscription(Bool, rc.DRIVER_RUN_ENDED, self.on_run_ended, rc.LATCHED_QOS)
         if answers:
             # only its arrival matters: raw bytes, the newest only, best effort (no decoding, no backlog, and
