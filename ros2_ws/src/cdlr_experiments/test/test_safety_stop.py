@@ -110,10 +110,18 @@ def test_transient_fault_stop_is_reset_only_after_safe_time(domain_id):
         assert g.spin_until(lambda: latest(g, rc.BRAKE) is False, 10), g.logs()
 
 
+# The mechanism, with margin for the suite's load: on four workers while the VM's host was slow, the
+# controller (a Python process at 500 Hz of wall time) once left a 51.7 ms gap right after its start, and a
+# 50 ms watchdog braked before the kill. How fast the shipped 40 ms braked a dead controller is the kill
+# benchmark's figure (docs/safety.md), not this test's.
+COMMAND_TIMEOUT = 0.15
+
+
 def test_loss_of_motor_commands_brakes_within_the_timeout(domain_id, tmp_path):
     stats_file = str(tmp_path / 'driver_stats.json')
-    overrides = {'/**': {'control_rate': 500.0}, 'cdlr_driver': {'clock_mode': 'wall', 'command_timeout': 0.05,
-                                 'heartbeat_timeout': 0.5, 'stats_file': stats_file},
+    overrides = {'/**': {'control_rate': 500.0},
+                 'cdlr_driver': {'clock_mode': 'wall', 'command_timeout': COMMAND_TIMEOUT, 'heartbeat_timeout': 0.5,
+                                 'stats_file': stats_file},
                  'cdlr_fsmva': {'lockstep': False, 'use_sim_time': False, **HOLD},
                  'cdlr_safety_supervisor': {'use_sim_time': False, 'sync_mode': 'latest', 'lockstep': False}}
     topics = {**TOPICS, rc.DRIVER_DIAGNOSTICS: DiagnosticArray, rc.MOTOR_COMMAND: JointState}
@@ -141,10 +149,11 @@ def test_loss_of_motor_commands_brakes_within_the_timeout(domain_id, tmp_path):
         stats = json.load(f)
     latency = (stats['marks']['brake_command_timeout_wall_ns'] - t_kill_ns) * 1e-9
     stalled = stats.get('own_stall_ms', {}).get('max', 0.0) * 1e-3
-    print(f'controller killed -> driver braked after {latency * 1e3:.1f} ms (command_timeout 50 ms; the '
+    print(f'controller killed -> driver braked after {latency * 1e3:.1f} ms (command_timeout '
+          f'{COMMAND_TIMEOUT * 1e3:.0f} ms; the '
           f"driver's own longest stall {stalled * 1e3:.1f} ms); last command seen by the probe #{n_cmd}")
-    # the watchdog itself: 50 ms of wall time (its own stalls not counted), judged at the next period (2 ms)
-    assert stats['brake']['command_timeout']['value'] <= 0.05 + 0.004, stats['brake']
+    # the watchdog itself: COMMAND_TIMEOUT of wall time (its own stalls not counted), judged at the next period
+    assert stats['brake']['command_timeout']['value'] <= COMMAND_TIMEOUT + 0.004, stats['brake']
     # wall time: kill -9 is asynchronous and the count starts at the last command received, a generous bound
     # (the benchmark reports the distribution). Right after a peer is killed the middleware can stall the
     # driver itself for seconds (measured 2.7 s under the suite's load: Fast DDS's shared-memory transport,
