@@ -44,6 +44,7 @@ class SessionMonitor:
         self.index = []
         self.estop_events, self.brake_events = [], []
         self.stop_reason = ''
+        self.supervisor_missed = 0          # lockstep samples the supervisor never evaluated (its diagnostics)
         self.modes = []
         self.admittance = []
         self.driver_diag = {}
@@ -100,6 +101,8 @@ class SessionMonitor:
     def _safety_diag(self, m):
         for i in range(len(m.status)):
             kv = rc.key_values(m, i)
+            if kv.get('samples_missed', '0') not in ('', '0'):
+                self.supervisor_missed = int(kv['samples_missed'])
             if kv.get('estop') == 'true' and not self.stop_reason:
                 self.stop_reason = (f"{kv.get('stop_condition')} (value {kv.get('stop_value')}, "
                                     f"t={kv.get('stop_time')} s) {kv.get('stop_detail', '')}").strip()
@@ -208,6 +211,8 @@ class SessionMonitor:
             idx = np.array(self.index)
             out['s_index'] = {'min': float(np.min(idx)), 'mean': float(np.mean(idx)),
                               'max': float(np.max(idx)), 'n': len(idx)}
+        if self.supervisor_missed:
+            out['supervisor_samples_missed'] = self.supervisor_missed
         out['estop'] = any(v for _, v in self.estop_events)
         out['brake'] = any(v for _, v in self.brake_events)
         out['stop_reason'] = self.stop_reason or self.driver_diag.get('brake_reasons', '')
@@ -237,6 +242,9 @@ def print_summary(s: dict, out=sys.stdout) -> None:
     si = s.get('s_index')
     if si:
         p(f"S_index: min {si['min']:.4f}, mean {si['mean']:.4f}, max {si['max']:.4f} ({si['n']} samples)")
+    if s.get('supervisor_samples_missed'):
+        p(f"WARNING: the supervisor never evaluated {s['supervisor_samples_missed']} sensor samples "
+          f"(its log says why)")
     if 'mode_switches' in s:
         times = s.get('mode_switch_times_s', [])
         at = f" at t = {', '.join(f'{t:.2f}' for t in times)} s" if times else ''

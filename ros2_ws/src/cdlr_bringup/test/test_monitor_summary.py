@@ -23,3 +23,9 @@ def test_stop_line_names_the_reason_only_for_a_stop():
     assert 'e-stop: no   brake: no\n' in _printed({'estop': False, 'brake': False, 'stop_reason': 'x'})
     assert 'e-stop: YES   brake: YES   reason: slack_cable' in _printed(
         {'estop': True, 'brake': True, 'stop_reason': 'slack_cable'})
+
+
+def test_samples_the_supervisor_missed_are_printed_only_when_there_are_some():
+    assert 'never evaluated' not in _printed({'estop': False})
+    assert 'WARNING: the supervisor never evaluated 241 sensor samples' in _printed(
+        {'supervisor_samples_missed': 241})

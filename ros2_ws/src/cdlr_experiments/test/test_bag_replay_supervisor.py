@@ -41,6 +41,12 @@ def _read(bag, topics):
     return out
 
 
+def _missed(diagnostics):
+    """The supervisor's own count of lockstep samples it never evaluated, from its last diagnostics."""
+    kv = {v.key: v.value for v in diagnostics[-1].status[0].values}
+    return int(kv['samples_missed'])
+
+
 def _stop(diagnostics):
     for m in diagnostics:
         kv = {v.key: v.value for v in m.status[0].values}
@@ -64,6 +70,7 @@ def test_replayed_sensors_reproduce_index_and_estop(tmp_path, domain_id):
     assert len(rec_index) == len(recorded[rc.ENCODERS]) == 4001
     rec_stop = _stop(recorded[rc.SAFETY_DIAGNOSTICS])
     assert rec_stop is not None and rec_stop[0] == 'index_below_threshold', rec_stop
+    assert _missed(recorded[rc.SAFETY_DIAGNOSTICS]) == 0
 
     replay_domain = allocate_domain_id()    # a second reserved domain: the replay must not see the recording's graph
     sup = NodeProcess('cdlr_safety', 'supervisor', replay_domain,
@@ -101,3 +108,5 @@ def test_replayed_sensors_reproduce_index_and_estop(tmp_path, domain_id):
     assert True in estop
     replay_stop = _stop(diags)
     assert replay_stop == rec_stop, (replay_stop, rec_stop)
+    # and the supervisor itself says that it evaluated every sample (a loss is counted, never silent)
+    assert _missed(diags) == 0

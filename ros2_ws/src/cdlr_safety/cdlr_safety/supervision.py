@@ -182,6 +182,42 @@ class StopRecord:
         return f'{self.condition} (value {self.value:.6g} at t={self.time:.4f} s){detail}'
 
 
+class MissedSamples:
+    """Lockstep samples that never reached the rules, from their stamps.
+
+    A lockstep driver stamps its samples on a fixed grid, one per control period, and the supervisor
+    must evaluate every one; a sample lost on the way (a KEEP_LAST queue overwritten while the
+    supervisor was starved, e.g. a bag played faster than it evaluates: DDS does not report those)
+    leaves a hole in the grid. The grid step is the smallest stamp spacing seen, so the count is exact
+    once two consecutive samples have arrived, whatever was lost before.
+    """
+
+    def __init__(self):
+        self.first_ns: int | None = None
+        self.last_ns: int | None = None
+        self.step_ns: int | None = None
+        self.evaluated = 0
+
+    def add(self, stamp_ns: int) -> None:
+        if self.last_ns is None:
+            self.first_ns = self.last_ns = stamp_ns
+        else:
+            spacing = stamp_ns - self.last_ns
+            if spacing > 0:
+                if self.step_ns is None or spacing < self.step_ns:
+                    self.step_ns = spacing
+                self.last_ns = stamp_ns
+        self.evaluated += 1
+
+    @property
+    def missed(self) -> int:
+        """Grid points between the first and the last sample that were not evaluated."""
+        if self.step_ns is None:
+            return 0
+        expected = round((self.last_ns - self.first_ns) / self.step_ns) + 1
+        return max(0, expected - self.evaluated)
+
+
 @dataclass
 class Verdict:
     """What one sample says: the index, the factors and any violations."""

@@ -33,7 +33,7 @@ import cdlr_common as rc
 from cdlr_common import fastcdr, inprocess, profiling
 
 from .index import SafetyEvaluator
-from .supervision import SafetySupervisor, SensorReadings, SupervisorLimits
+from .supervision import MissedSamples, SafetySupervisor, SensorReadings, SupervisorLimits
 from .watchdog import PERIOD, StreamWatchdog
 
 FACTORS = ('index', 's_struc', 'f_v', 'phi_TP', 'phi_T', 'phi_KP', 'phi_K', 'phi_Pv', 'phi_Ph',
@@ -138,6 +138,9 @@ class SupervisorNode(Node):
         self.stream_watchdog = StreamWatchdog(('encoders', 'tensions'), p['sensor_timeout'], answers=answers,
                                               period=min(PERIOD, min(timeouts) / 4))
         self.samples = 0
+        # lockstep: the driver's samples that never reached the rules (reported, warned once)
+        self.missed = MissedSamples() if p['lockstep'] else None
+        self.missed_warned = False
         self.estop_published = None
         self.stop_wall_ns = 0              # wall time the latched condition was observed (e-stop latency benchmark)
         self.last_estop_pub = 0.0
@@ -229,7 +232,10 @@ class SupervisorNode(Node):
             return self._evaluate_sample(enc, ten)
 
     def _evaluate_sample(self, enc: JointState, ten: JointState):
-        t = rc.stamp_to_ns(enc.header.stamp) * 1e-9
+        t_ns = rc.stamp_to_ns(enc.header.stamp)
+        t = t_ns * 1e-9
+        if self.missed is not None:
+            self.missed.add(t_ns)
         P, speed, tensions = self.readings.convert(enc.position, enc.velocity, ten.effort)
         if self.tracker_time is None:
             self.tracker_time = t          # the tracker timeout runs from the first sample
@@ -300,11 +306,25 @@ class SupervisorNode(Node):
                 kv[name] = f'{float(getattr(ev, name)):.6g}'
             kv['reason'] = str(getattr(ev, 'reason', ''))
         kv.update({f'rejected_{k}': str(v) for k, v in self.rejected.items()})
+        if self.missed is not None:
+            kv['samples_missed'] = str(self.missed.missed)
+            self.warn_missed()
         st.values = [KeyValue(key=k, value=v) for k, v in kv.items()]
         arr = DiagnosticArray()
         rc.ns_to_stamp(int(t * 1e9), arr.header.stamp)
         arr.status = [st]
         self.pub_diag.publish(arr)
+
+    def warn_missed(self):
+        """Say it once when lockstep samples were lost before the rules saw them (never silently)."""
+        if self.missed_warned or not self.missed.missed:
+            return
+        self.missed_warned = True
+        self.get_logger().warning(
+            f'lockstep: {self.missed.missed} sensor samples between t={self.missed.first_ns * 1e-9:.3f} and '
+            f'{self.missed.last_ns * 1e-9:.3f} s never reached the rules (its sensor queues, sensor_queue_depth='
+            f'{self.p["sensor_queue_depth"]}, overwritten while it fell behind, or samples missing at the source); '
+            f'the count: samples_missed on /cdlr/safety/diagnostics')
 
     # ---- watchdog and reset ------------------------------------------------
     def on_watchdog_tick(self):

@@ -176,3 +176,21 @@ def test_start_limits_are_checked():
         limits = SupervisorLimits(**{'start_pretension': 12.0, **kw})
         with pytest.raises(ValueError, match=name):
             SafetySupervisor(default_config(), ScriptedEvaluator(), limits)
+
+
+@pytest.mark.parametrize('stamps, missed', [
+    ([], 0),
+    ([5_000_000], 0),
+    ([0, 1_000_000, 2_000_000, 3_000_000], 0),                       # every sample of the grid
+    ([0, 1_000_000, 4_000_000, 5_000_000], 2),                       # a hole of two
+    ([0, 3_000_000, 4_000_000], 2),                                  # the hole before the step is known
+    ([i * 1_000_000 for i in range(4001) if not 1000 <= i < 1241], 241),   # the replay test's loss
+    ([0, 2_000_000, 4_000_000], 0),                                  # a coarser grid (500 Hz)
+])
+def test_missed_samples_counts_the_holes_of_the_stamp_grid(stamps, missed):
+    from cdlr_safety.supervision import MissedSamples
+    counter = MissedSamples()
+    for t in stamps:
+        counter.add(t)
+    assert counter.missed == missed
+    assert counter.evaluated == len(stamps)
