@@ -274,18 +274,58 @@ class JointStateEncoder:
             w.string(n)
         self._after_stamp = bytes(w.b[len(ENCAP_LE) + 8:])
 
+        self._structs = {}             # (len(position), len(velocity), len(effort)) -> struct.Struct
+
+    def _struct(self, counts: tuple) -> struct.Struct:
+        fmt = [f'<4siI{len(self._after_stamp)}s']
+        offset = 8 + len(self._after_stamp)        # relative to the first byte after the encapsulation
+        for n in counts:
+            offset = _pad_to(fmt, offset, 4) + 4
+            fmt.append('I')
+            if n:
+                offset = _pad_to(fmt, offset, 8) + 8 * n
+                fmt.append(f'{n}d')
+        packer = self._structs[counts] = struct.Struct(''.join(fmt))
+        return packer
+
     def encode(self, stamp_ns: int, position=(), velocity=(), effort=()) -> bytes:
-        w = Writer()
-        w.time(stamp_ns)
-        w.b += self._after_stamp
-        for seq in (position, velocity, effort):
-            w.f64_seq(seq)
-        return w.bytes()
+        counts = (len(position), len(velocity), len(effort))
+        packer = self._structs.get(counts) or self._struct(counts)
+        sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
+        return packer.pack(ENCAP_LE, sec, nsec, self._after_stamp, counts[0], *position, counts[1], *velocity,
+                           counts[2], *effort)
+
+
+def _pad_to(fmt: list, offset: int, align: int) -> int:
+    """Append the zero padding that aligns `offset` to `align` to a struct format; the aligned offset."""
+    pad = -offset % align
+    if pad:
+        fmt.append(f'{pad}x')
+    return offset + pad
+
+
+_STAMPED = {}          # (frame_id, number of float64) -> struct.Struct of a Header followed by the values
+
+
+def _stamped_struct(frame_id: str, n: int) -> struct.Struct:
+    """Little-endian CDR of a Header (stamp, frame_id) followed by n float64 (PointStamped: 3, WrenchStamped: 6)."""
+    packer = _STAMPED.get((frame_id, n))
+    if packer is None:
+        size = len(frame_id.encode('utf-8')) + 1
+        fmt = [f'<4siII{size}s']                  # the NUL comes from struct's zero fill of 's'
+        _pad_to(fmt, 12 + size, 8)
+        fmt.append(f'{n}d')
+        packer = _STAMPED[(frame_id, n)] = struct.Struct(''.join(fmt))
+    return packer
 
 
 def encode_point_stamped(stamp_ns: int, frame_id: str, x: float, y: float, z: float,
                          big_endian: bool = False) -> bytes:
     """geometry_msgs/PointStamped."""
+    if not big_endian:
+        sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
+        frame = frame_id.encode('utf-8')
+        return _stamped_struct(frame_id, 3).pack(ENCAP_LE, sec, nsec, len(frame) + 1, frame, x, y, z)
     w = Writer(big_endian=big_endian)
     w.header(stamp_ns, frame_id)
     w.f64s(x, y, z)
@@ -294,24 +334,23 @@ def encode_point_stamped(stamp_ns: int, frame_id: str, x: float, y: float, z: fl
 
 def encode_wrench_stamped(stamp_ns: int, frame_id: str, force, torque=(0.0, 0.0, 0.0)) -> bytes:
     """geometry_msgs/WrenchStamped."""
-    w = Writer()
-    w.header(stamp_ns, frame_id)
-    w.f64s(*force, *torque)
-    return w.bytes()
+    sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
+    frame = frame_id.encode('utf-8')
+    return _stamped_struct(frame_id, 6).pack(ENCAP_LE, sec, nsec, len(frame) + 1, frame, *force, *torque)
+
+
+_FLOAT64 = struct.Struct('<4sd')
+_CLOCK = struct.Struct('<4siI')
 
 
 def encode_float64(value: float) -> bytes:
     """std_msgs/Float64."""
-    w = Writer()
-    w.f64s(value)
-    return w.bytes()
+    return _FLOAT64.pack(ENCAP_LE, value)
 
 
 def encode_clock(stamp_ns: int) -> bytes:
     """rosgraph_msgs/Clock."""
-    w = Writer()
-    w.time(stamp_ns)
-    return w.bytes()
+    return _CLOCK.pack(ENCAP_LE, *divmod(int(stamp_ns), 1_000_000_000))
 
 
 _NO_POINTS = np.zeros((0, 3))
@@ -361,8 +400,37 @@ def encode_marker_array(specs, frame_id: str, stamp_ns: int, lifetime: float, pa
 
 
 # ---- decoding ----------------------------------------------------------------------
+# The layouts seen so far: a stream's frame_id and joint names are the same bytes in every message, so
+# once read in full they are recognised by comparing bytes (bytes.startswith) and only the stamp and
+# the values are unpacked. Bounded: a source whose bytes keep changing (rclpy leaves its padding
+# uninitialised) is read in full every time, never slower than before.
+MAX_LAYOUTS = 16
+_S_STAMP = struct.Struct('<iI')
+_S_U32 = struct.Struct('<I')
+_F64_STRUCTS = {}          # n -> struct.Struct('<nd')
+_JOINT_LAYOUTS = []        # (bytes from the frame_id's length to the last name, frame_id, names)
+_POINT_LAYOUTS = []        # (the frame_id's length and bytes, frame_id, offset of the point)
+
+
+def forget_layouts() -> None:
+    """Forget the layouts learned so far (tests: the next message of each is read in full)."""
+    _JOINT_LAYOUTS.clear()
+    _POINT_LAYOUTS.clear()
+
+
+def _f64_struct(n: int) -> struct.Struct:
+    packer = _F64_STRUCTS.get(n)
+    if packer is None:
+        packer = _F64_STRUCTS[n] = struct.Struct(f'<{n}d')
+    return packer
+
+
 def decode_joint_state(buf) -> JointStateView:
     """sensor_msgs/JointState."""
+    if type(buf) is bytes and buf.startswith(ENCAP_LE):
+        for prefix, frame_id, names in _JOINT_LAYOUTS:
+            if buf.startswith(prefix, 12):
+                return _joint_state_values(buf, 12 + len(prefix), frame_id, names)
     r = Reader(buf)
     m = JointStateView()
     m.header = r.header()
@@ -370,23 +438,67 @@ def decode_joint_state(buf) -> JointStateView:
     if n > MAX_JOINT_NAMES:
         raise FastCodecError('too many names')
     m.name = [r.string() for _ in range(n)]
+    names_end = r.p
     m.position = r.f64_seq()
     m.velocity = r.f64_seq()
     m.effort = r.f64_seq()
+    if r.e == '<' and type(buf) is bytes and len(_JOINT_LAYOUTS) < MAX_LAYOUTS:
+        _JOINT_LAYOUTS.append((buf[12:names_end], m.header.frame_id, tuple(m.name)))
+    return m
+
+
+def _joint_state_values(buf: bytes, p: int, frame_id: str, names: tuple) -> JointStateView:
+    """The stamp and the three sequences of a JointState whose frame_id and names end at `p`."""
+    m = JointStateView()
+    sec, nsec = _S_STAMP.unpack_from(buf, 4)
+    m.header = Header(sec, nsec, frame_id)
+    m.name = list(names)
+    seqs = []
+    size = len(buf)
+    for _ in range(3):
+        p += -(p - 4) % 4
+        if p + 4 > size:
+            raise FastCodecError('truncated CDR message')
+        n = _S_U32.unpack_from(buf, p)[0]
+        p += 4
+        if n:
+            p += -(p - 4) % 8
+            if p + 8 * n > size:
+                raise FastCodecError('truncated CDR message')
+            seqs.append(_f64_struct(n).unpack_from(buf, p))
+            p += 8 * n
+        else:
+            seqs.append(())
+    m.position, m.velocity, m.effort = seqs
     return m
 
 
 def decode_point_stamped(buf) -> PointStampedView:
     """geometry_msgs/PointStamped."""
+    if type(buf) is bytes and buf.startswith(ENCAP_LE):
+        for prefix, frame_id, at in _POINT_LAYOUTS:
+            if buf.startswith(prefix, 12):
+                if len(buf) < at + 24:
+                    raise FastCodecError('truncated CDR message')
+                m = PointStampedView()
+                sec, nsec = _S_STAMP.unpack_from(buf, 4)
+                m.header = Header(sec, nsec, frame_id)
+                m.point = Point(*_f64_struct(3).unpack_from(buf, at))
+                return m
     r = Reader(buf)
     m = PointStampedView()
     m.header = r.header()
+    frame_end = r.p
     m.point = Point(*r.f64s(3))
+    if r.e == '<' and type(buf) is bytes and len(_POINT_LAYOUTS) < MAX_LAYOUTS:
+        _POINT_LAYOUTS.append((buf[12:frame_end], m.header.frame_id, r.p - 24))
     return m
 
 
 def decode_float64(buf) -> float:
     """std_msgs/Float64."""
+    if type(buf) is bytes and len(buf) >= 12 and buf.startswith(ENCAP_LE):
+        return _FLOAT64.unpack_from(buf)[1]
     return Reader(buf).f64s(1)[0]
 
 

@@ -300,7 +300,9 @@ def test_unreadable_bytes_fall_back_then_are_dropped():
 
 def test_every_truncation_or_foreign_encapsulation_raises_the_codec_error():
     """A short buffer, a bad string or another encapsulation (XCDR2, parameter list) is FastCodecError
-    (a ValueError), never struct.error or IndexError, and never a value."""
+    (a ValueError), never struct.error or IndexError, and never a value; also once the layout is learned
+    (the first decode below learns it, the truncations take the learned path)."""
+    fastcdr.forget_layouts()
     da = DiagnosticArray(status=[DiagnosticStatus(name='n', values=[KeyValue(key='mode', value='active')])])
     diag = _write_diagnostics(fastcdr.Writer(), da)            # exact lengths: every byte is read
     poses = fastcdr.Writer()
@@ -330,3 +332,43 @@ def test_every_truncation_or_foreign_encapsulation_raises_the_codec_error():
     with pytest.raises(fastcdr.FastCodecError):          # not UTF-8
         fastcdr.decode_point_stamped(fastcdr.encode_point_stamped(3, 'f', 1.0, 2.0, 3.0).replace(b'f', b'\xff'))
     assert math.isnan(fastcdr.read_float64(b'\x00'))
+
+
+# ---------------------------------------------------------------- the learned layouts of the hot streams
+@pytest.mark.parametrize('seed', range(40))
+def test_a_learned_layout_reads_as_the_full_decode(seed):
+    """After a stream's first message its frame_id and names are recognised by their bytes: the values of
+    every later message (other lengths, other stamps) read the same as a full decode, and a message with
+    other names or another frame is not taken for it."""
+    rng = random.Random(seed)
+    fastcdr.forget_layouts()
+    names = _random_names(rng)
+    frame = rng.choice(['', 'cdlr_base', 'ünï'])
+    fastcdr.decode_joint_state(fastcdr.encode_joint_state(1, names, [1.0] * len(names), frame_id=frame))
+    fastcdr.decode_point_stamped(fastcdr.encode_point_stamped(1, frame, 1.0, 2.0, 3.0))
+    assert len(fastcdr._JOINT_LAYOUTS) == len(fastcdr._POINT_LAYOUTS) == 1
+    other_names = names[:-1] + [names[-1] + 'x'] if names else ['a']
+    for _ in range(20):
+        ns = rng.randint(0, 2 ** 31 * 10 ** 9 - 1)
+        seqs = [_random_values(rng, rng.choice([0, len(names), rng.randint(0, 7)])) for _ in range(3)]
+        for n, f in ((names, frame), (other_names, frame), (names, frame + 'y')):
+            data = fastcdr.encode_joint_state(ns, n, *seqs, frame_id=f)
+            _assert_joint_states_equal(fastcdr.decode_joint_state(data), deserialize_message(data, JointState))
+            # a bytearray or a memoryview is read in full (the learned path takes bytes only)
+            _assert_joint_states_equal(fastcdr.decode_joint_state(bytearray(data)),
+                                       deserialize_message(data, JointState))
+        x, y, z = _random_values(rng, 3)
+        for f in (frame, frame + 'y'):
+            data = fastcdr.encode_point_stamped(ns, f, x, y, z)
+            v = fastcdr.decode_point_stamped(data)
+            assert _header_of(v) == (*divmod(ns, 10 ** 9), f)
+            assert _same([v.point.x, v.point.y, v.point.z], [x, y, z])
+    assert len(fastcdr._JOINT_LAYOUTS) <= fastcdr.MAX_LAYOUTS and len(fastcdr._POINT_LAYOUTS) <= fastcdr.MAX_LAYOUTS
+
+
+def test_the_learned_layouts_are_bounded():
+    fastcdr.forget_layouts()
+    for i in range(3 * fastcdr.MAX_LAYOUTS):
+        data = fastcdr.encode_joint_state(i, [f'joint_{i}'], [float(i)])
+        assert list(fastcdr.decode_joint_state(data).position) == [float(i)]
+    assert len(fastcdr._JOINT_LAYOUTS) == fastcdr.MAX_LAYOUTS
