@@ -21,6 +21,11 @@ uint32 count + elements, nested structs their fields in order. :class:`Writer` w
 endianness (little by default) with zero padding (rclpy leaves its padding uninitialised);
 :class:`Reader` reads both.
 
+The hot messages are written with one precompiled `struct` each, and read the same way once their
+layout is known: a stream's frame_id and names are the same bytes in every message, so after its
+first message (read in full) they are recognised by a byte comparison and only the stamp and the
+values are unpacked (a few microseconds instead of ~20 for a JointState).
+
 Decoding returns light views with the attributes rclpy's messages have (`header.stamp.sec`,
 `.nanosec`, `header.frame_id`, `name`, `position`, ...). Bytes the codec cannot read (another
 encapsulation, a short buffer, a bad string) raise :class:`FastCodecError`; on a raw
