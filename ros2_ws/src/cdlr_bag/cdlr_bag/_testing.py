@@ -14,6 +14,7 @@ import contextlib
 import os
 import signal
 import subprocess
+import sys
 import tempfile
 import time
 from typing import Dict, List, Optional
@@ -109,8 +110,11 @@ class Proc:
         try:
             return self.popen.wait(timeout=timeout)
         except subprocess.TimeoutExpired:
+            self.popen.send_signal(signal.SIGUSR1)      # the tools dump their threads' stacks (cdlr_bag.signals)
+            time.sleep(1.0)
             self.popen.kill()
             self.popen.wait()
+            print(f'did not end within {timeout:g} s:\n{self.describe()}', file=sys.stderr)
             raise
 
     def stop(self, sig: int = signal.SIGINT, timeout: float = 30.0) -> int:

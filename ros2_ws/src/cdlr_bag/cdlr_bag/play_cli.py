@@ -17,12 +17,11 @@ from __future__ import annotations
 
 import argparse
 import re
-import signal
 import sys
-import threading
 
 from .reader import BagError, BagReader
 from .record_cli import split_ros_args
+from .signals import StopFlag, stop_on_signals
 
 PROG = 'play'
 
@@ -131,14 +130,6 @@ def _player_options(args, remap: dict):
         wait_for_subscribers=args.wait_for_subscribers)
 
 
-def _stop_on_signals(stop: threading.Event) -> None:
-    def on_signal(signum, _frame):
-        stop.set()
-
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
-
-
 def _done_message(stats, loop: bool) -> str:
     return (f'[play] {"Interrupted" if stats.interrupted else "Done"}: published '
             f'{stats.published} messages in {stats.wall_time:.3f} s'
@@ -147,7 +138,7 @@ def _done_message(stats, loop: bool) -> str:
                if stats.max_lag > 0.005 else ''))
 
 
-def _play(args, ros_args: list[str], reader: BagReader, options, stop: threading.Event, log) -> int:
+def _play(args, ros_args: list[str], reader: BagReader, options, stop: StopFlag, log) -> int:
     """Publish the selected topics of the bag until done or stopped; the exit code. rclpy is shut down after."""
     import rclpy
     from rclpy.signals import SignalHandlerOptions
@@ -196,8 +187,8 @@ def main(argv=None) -> int:
         print(reader.info_text())
         return 0
     options = _player_options(args, remap)
-    stop = threading.Event()
-    _stop_on_signals(stop)
+    stop = StopFlag()           # lock-free: set from the signal handler (cdlr_bag.signals)
+    stop_on_signals(stop)
     return _play(args, ros_args, reader, options, stop, log)
 
 if __name__ == '__main__':

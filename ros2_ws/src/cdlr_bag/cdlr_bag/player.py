@@ -154,7 +154,7 @@ class Player:
                 delay = 0
             stop.wait(max(delay, 0))
 
-    def wait_for_subscribers(self, timeout: float, stop: threading.Event) -> bool:
+    def wait_for_subscribers(self, timeout: float, stop) -> bool:
         """Wait until every publisher has a matched subscription (at most ``timeout`` s)."""
         deadline = time.monotonic() + timeout
         while not stop.is_set():
@@ -169,7 +169,9 @@ class Player:
         return False
 
     # ---------------------------------------------------------------- play
-    def play(self, stop: threading.Event) -> PlayStats:
+    def play(self, stop) -> PlayStats:
+        """Play until the end (or the loop's), or until `stop` (a threading.Event or the CLI's
+        signals.StopFlag: is_set / wait) is set."""
         o = self.options
         stats = PlayStats(per_topic={t: 0 for t in self.publishers})
         r = self.reader

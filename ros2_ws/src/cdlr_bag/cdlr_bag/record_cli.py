@@ -15,12 +15,12 @@ from __future__ import annotations
 
 import argparse
 import re
-import signal
 import sys
 import threading
 import time
 from datetime import datetime
 
+from .signals import StopFlag, stop_on_signals
 from .writer import DEFAULT_CHUNK_SIZE, PRESETS, BagWriteError, BagWriter
 
 
@@ -153,21 +153,6 @@ def _open_writer(args, output: str, custom: dict) -> BagWriter:
                      max_bagfile_duration=args.max_bag_duration, custom_data=custom)
 
 
-def _stop_on_signals(stop: threading.Event, log) -> None:
-    """SIGINT / SIGTERM set `stop` (the bag is then closed properly); a second one says why it takes a moment."""
-    signals_seen = []
-
-    def on_signal(signum, _frame):
-        signals_seen.append(signum)
-        if len(signals_seen) > 1:
-            log('[record] still closing the bag, please wait (kill -9 leaves a truncated '
-                'file that bag_recover can repair)')
-        stop.set()
-
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
-
-
 def selection(argv) -> tuple:
     """(TopicFilter, recorder node name) of a `record` command line: which topics that recorder takes."""
     from .recorder import TopicFilter
@@ -194,7 +179,7 @@ def _start_message(writer: BagWriter, args) -> str:
             + ')')
 
 
-def _poll_until_stopped(recorder, options, stop_after: float, stop: threading.Event, log) -> float:
+def _poll_until_stopped(recorder, options, stop_after: float, stop: StopFlag, log) -> float:
     """Poll the graph for new topics until a signal, a writer failure or --stop-after; the seconds recorded.
 
     Without discovery the graph is still polled for the first second (topics found at start-up).
@@ -214,7 +199,7 @@ def _poll_until_stopped(recorder, options, stop_after: float, stop: threading.Ev
     return time.monotonic() - t0
 
 
-def _record(args, ros_args: list[str], writer: BagWriter, stop: threading.Event, log):
+def _record(args, ros_args: list[str], writer: BagWriter, stop: StopFlag, log):
     """Record into `writer` until stopped; (recorder, seconds recorded). The bag is closed and rclpy shut down."""
     import rclpy
     from rclpy.signals import SignalHandlerOptions
@@ -293,8 +278,9 @@ def main(argv=None) -> int:
         writer = _open_writer(args, output, custom)
     except BagWriteError as exc:
         return _error(str(exc))
-    stop = threading.Event()
-    _stop_on_signals(stop, log)
+    stop = StopFlag()           # lock-free: set from the signal handler (cdlr_bag.signals)
+    stop_on_signals(stop, '[record] still closing the bag, please wait (kill -9 leaves a truncated '
+                          'file that bag_recover can repair)')
     recorder, elapsed = _record(args, ros_args, writer, stop, log)
     if recorder.error:
         return _error(f'recording failed: {recorder.error} (bag: {writer.uri})', 1)

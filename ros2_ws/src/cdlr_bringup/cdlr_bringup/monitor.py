@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import signal
 import sys
 import threading
 import time
@@ -268,9 +267,9 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog='monitor', description=main.__doc__)
     ap.add_argument('--summary-json', help='also write the summary as JSON here')
     args, _ = ap.parse_known_args(argv)          # tolerate --ros-args from launch
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
+    from cdlr_bag.signals import StopFlag, stop_on_signals
+    stop = StopFlag()           # lock-free: set from the signal handler (an Event's lock can deadlock it)
+    stop_on_signals(stop)
     monitor = SessionMonitor()
     monitor.subscribe_truth()          # started by launch beside the nodes: nothing to wait for here
     try:
