@@ -94,8 +94,12 @@ def _await_reason(g, reason, node):
 @pytest.mark.parametrize('fault, reason', [('heartbeat_stop', 'heartbeat_lost'), ('over_current', 'over_current'),
                                            ('pdo_stop', 'pdo_timeout')])
 def test_a_drive_fault_brakes_the_drums_with_its_named_reason(cdlr_graph, fault, reason):
-    # a missing TPDO costs each period the whole tpdo_wait (2 s in the session): shorter here
-    g = _start_graph(cdlr_graph, **({'canopen.tpdo_wait': 0.25} if fault == 'pdo_stop' else {}))
+    # a missing TPDO costs each period the whole tpdo_wait (2 s in the session): shorter here. The over-current
+    # reset is the drive's: the driver's own S_index brake is off there, as the braked robot's index sinks below
+    # S* at a wall time of its own (a clean-clone run reset at S_index 0.00922 and was refused for it, rightly)
+    driver = {'canopen.tpdo_wait': 0.25} if fault == 'pdo_stop' else \
+        {'brake_on_index_below': 0.0} if fault == 'over_current' else {}
+    g = _start_graph(cdlr_graph, **driver)
     g.await_message(rc.BRAKE, lambda m: m.data is False, timeout=60.0)       # released: the drives enabled
     g.await_message(rc.ENCODERS, lambda m: m.header.stamp.sec >= 1, timeout=120.0)
     set_driver_parameters(g, {'fault.drive_node': 2, 'fault.drive': fault})
