@@ -100,8 +100,9 @@ class SessionMonitor:
     def _safety_diag(self, m):
         for i in range(len(m.status)):
             kv = rc.key_values(m, i)
-            if kv.get('samples_missed', '0') not in ('', '0'):
-                self.supervisor_missed = int(kv['samples_missed'])
+            missed = kv.get('samples_missed', '')
+            if missed.isdigit() and missed != '0':
+                self.supervisor_missed = int(missed)
             if kv.get('estop') == 'true' and not self.stop_reason:
                 self.stop_reason = (f"{kv.get('stop_condition')} (value {kv.get('stop_value')}, "
                                     f"t={kv.get('stop_time')} s) {kv.get('stop_detail', '')}").strip()
