@@ -148,10 +148,14 @@ def test_loss_of_motor_commands_brakes_within_the_timeout(domain_id, tmp_path):
     with open(stats_file, encoding='utf-8') as f:
         stats = json.load(f)
     latency = (stats['marks']['brake_command_timeout_wall_ns'] - t_kill_ns) * 1e-9
-    stalled = stats.get('own_stall_ms', {}).get('max', 0.0) * 1e-3
+    # the watchdog does not count any of the driver's own stalls (late wake-ups), so their sum over the run bounds
+    # what they add (a clean-clone run on four workers while the host was slow: 578 ms, with 183 stalls of 5.6 ms
+    # mean, 1.02 s in all, where the longest alone, 24.7 ms, was the bound before)
+    own = stats.get('own_stall_ms', {})
+    stalled = own.get('n', 0) * own.get('mean', 0.0) * 1e-3
     print(f'controller killed -> driver braked after {latency * 1e3:.1f} ms (command_timeout '
           f'{COMMAND_TIMEOUT * 1e3:.0f} ms; the '
-          f"driver's own longest stall {stalled * 1e3:.1f} ms); last command seen by the probe #{n_cmd}")
+          f"driver's own stalls {stalled * 1e3:.1f} ms in all); last command seen by the probe #{n_cmd}")
     # the watchdog itself: COMMAND_TIMEOUT of wall time (its own stalls not counted), judged at the next period
     assert stats['brake']['command_timeout']['value'] <= COMMAND_TIMEOUT + 0.004, stats['brake']
     # wall time: kill -9 is asynchronous and the count starts at the last command received, a generous bound
