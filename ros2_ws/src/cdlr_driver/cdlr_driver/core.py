@@ -17,6 +17,7 @@ from __future__ import annotations
 import logging
 import math
 import time
+from collections import deque
 from dataclasses import dataclass, field, fields
 from typing import Callable, NamedTuple, Sequence
 
@@ -128,8 +129,9 @@ class InputWatchdog:
         self.armed = False
         self.last = clock()
 
-    def feed(self) -> bool:
-        """A valid input arrived; True if it is the first (the watchdog arms)."""
+    def feed(self, answered_ns: int | None = None) -> bool:
+        """A valid input arrived; True if it is the first (the watchdog arms). `answered_ns`: see
+        ResponseWatchdog."""
         first = not self.armed
         self.armed = True
         self.last = self.clock()
@@ -145,7 +147,7 @@ class InputWatchdog:
     def expired(self) -> bool:
         return self.armed and not self.fresh()
 
-    def sample_sent(self) -> None:
+    def sample_sent(self, stamp_ns: int | None = None) -> None:
         """This node published a sample (a peer watched since its last message owes nothing for it)."""
 
     def credit(self, stalled: float) -> None:
@@ -153,34 +155,54 @@ class InputWatchdog:
 
 
 class ResponseWatchdog(InputWatchdog):
-    """Silence detector of a peer that answers this node's own samples (the supervisor's heartbeat).
+    """Silence detector of a peer that answers this node's own samples (the controller's command,
+    the supervisor's heartbeat).
 
     Its silence is counted from the first sample it has not answered, not from
     its last message: when this process stalls, no sample goes out and there
     is nothing to answer, so the stall is not taken for the peer's silence
     (in simulation the plant stands still with the driver; on a robot the
     driver's own stall is the drive's hardware watchdog's to catch). A dead
-    peer is still a stop `timeout` after the first sample it left unanswered
-    (at most one period later than after its last message: a heartbeat that
-    crosses the next sample clears that sample too).
+    peer is still a stop `timeout` after the first sample it left unanswered.
+
+    An answer that names its sample (`feed(stamp)`: the motor command's stamp is
+    the sensor sample it was computed from) clears the samples up to that one
+    only: a peer that repeats an old answer, or answers stale samples, is silent
+    to this watchdog. An answer without a stamp (the heartbeat, a torque command)
+    clears every sample sent so far.
     """
+
+    MAX_PENDING = 1024          # unanswered samples remembered; the timeout has fired long before
 
     def __init__(self, *args, **kwargs):
         super().__init__(*args, **kwargs)
-        self.pending_since: float | None = None     # clock() of the first unanswered sample
+        self._pending: deque[list] = deque()    # [stamp or None, clock() when sent], oldest first
 
-    def sample_sent(self) -> None:
-        if self.pending_since is None:
-            self.pending_since = self.clock()
+    @property
+    def pending_since(self) -> float | None:
+        """clock() of the first unanswered sample."""
+        return self._pending[0][1] if self._pending else None
 
-    def feed(self) -> bool:
+    def sample_sent(self, stamp_ns: int | None = None) -> None:
+        if self.armed and len(self._pending) < self.MAX_PENDING:   # the oldest ones set the age: keep them
+            self._pending.append([stamp_ns, self.clock()])
+        elif not self._pending:
+            self._pending.append([stamp_ns, self.clock()])
+
+    def feed(self, answered_ns: int | None = None) -> bool:
+        """An answer arrived (to the sample stamped `answered_ns`, or to every sample when None)."""
         first = super().feed()
-        self.pending_since = None
+        pending = self._pending
+        if answered_ns is None or first:        # the first answer arms: nothing before it was owed
+            pending.clear()
+        else:
+            while pending and (pending[0][0] is None or pending[0][0] <= answered_ns):
+                pending.popleft()
         return first
 
     def age(self) -> float:
         """Ticks the oldest unanswered sample has waited (0 when every sample is answered)."""
-        return 0.0 if self.pending_since is None else self.clock() - self.pending_since
+        return 0.0 if not self._pending else self.clock() - self._pending[0][1]
 
     def gap(self) -> float:
         """Ticks since the peer's last message."""
@@ -188,8 +210,10 @@ class ResponseWatchdog(InputWatchdog):
 
     def credit(self, stalled: float) -> None:
         """This process was not running for `stalled` ticks: the peer is not charged with them."""
-        if self.pending_since is not None and stalled > 0:
-            self.pending_since = min(self.clock(), self.pending_since + stalled)
+        if self._pending and stalled > 0:
+            now = self.clock()
+            for entry in self._pending:
+                entry[1] = min(now, entry[1] + stalled)
 
 
 class DriverCore:
@@ -305,8 +329,10 @@ class DriverCore:
         return max(abs(v) for v in torque) <= self.settings.command_reject_factor * self.settings.motor_torque_limit
 
     def _accept(self, torque, velocity, stamp_ns: int | None) -> str | None:
-        # lockstep: a command for an older sample than the applied one arrived out of order
-        if self.settings.lockstep and stamp_ns is not None and stamp_ns < self.cmd_stamp_ns:
+        if stamp_ns is not None and stamp_ns <= 0 and not self.settings.sim_clock:
+            stamp_ns = None         # a wall stamp is never 0: a command without one (a hand-made publisher)
+        # a command for an older sample than the applied one: out of order, or a stale repeat
+        if stamp_ns is not None and stamp_ns < self.cmd_stamp_ns:
             return self._reject('late_command')
         if max(abs(v) for v in torque) > self.settings.motor_torque_limit:
             self.saturated_commands += 1        # counted only once accepted: a rejected one never reaches the drive
@@ -320,7 +346,7 @@ class DriverCore:
                 self.stats.add('command_gap_ms', watchdog.gap() * 1e3)
                 self.stats.add('command_response_ms', watchdog.age() * 1e3)
         self._last_command_step = self.step_index
-        if watchdog.feed():
+        if watchdog.feed(stamp_ns):             # a wall-clock watchdog: the samples up to this one answered
             self._release_startup_hold(self.command_watchdog.awaiting_reason)
         if stamp_ns is not None and not self.settings.sim_clock:
             self.stats.add('sensor_to_command_ms', (self.wall_ns() - stamp_ns) * 1e-6)
@@ -517,7 +543,7 @@ class DriverCore:
         for its command and heartbeat)."""
         self.sample_stamp_ns = self.t_ns
         self.heartbeat_watchdog.sample_sent()
-        self.command_watchdog.sample_sent()
+        self.command_watchdog.sample_sent(self.t_ns)
 
     def lockstep_missing(self) -> list[str]:
         """Peers whose input for the current sample has not arrived (silent peers excluded)."""

@@ -181,11 +181,15 @@ def test_late_lockstep_command_is_rejected_and_counted():
     assert h.core.torque_command([4.0] * 4) is None and h.core.cmd_stamp_ns == h.core.t_ns
 
 
-def test_out_of_order_commands_are_accepted_outside_lockstep():
-    h = Harness(sim_clock=True, lockstep=False).start()
-    assert h.command(stamp_ns=5_000_000) is None
-    assert h.command(stamp_ns=4_000_000) is None
-    assert counts(h.core) == {}
+@pytest.mark.parametrize('sim_clock', [True, False])
+def test_a_command_for_an_older_sample_is_rejected_outside_lockstep_too(sim_clock):
+    """One controller answers its samples in order (DDS keeps a writer's order): an older stamp is a
+    stale repeat or a second writer, and never overrides the newer command."""
+    h = Harness(sim_clock=sim_clock, lockstep=False).start()
+    assert h.command(torque=[2.0] * 4, stamp_ns=5_000_000) is None
+    assert h.command(torque=[9.0] * 4, stamp_ns=4_000_000) == 'late_command'
+    assert counts(h.core) == {'late_command': 1}
+    assert list(h.period().torque) == [2.0] * 4
 
 
 def test_non_finite_patient_force_is_rejected_and_counted():
@@ -253,6 +257,54 @@ def test_wall_command_timeout_counts_from_the_first_unanswered_sample_and_credit
     assert h.core.stats.values('command_gap_ms').tolist() == pytest.approx([40.0] * 3)
     assert h.core.stats.values('command_response_ms').tolist() == pytest.approx([40.0] * 3)
     assert h.core.stats.values('command_gap_periods').tolist() == [1, 1, 1]
+
+
+def test_wall_command_watchdog_is_fed_only_by_answers_to_unanswered_samples():
+    """The command's stamp names the sample it answers: a controller that repeats an old answer (its
+    sensor input frozen, its timer still publishing) is silent to the watchdog, and brakes it."""
+    h = Harness(command_timeout=0.05, heartbeat_timeout=0.0).start()
+    h.period()                                     # stamped 0 (the harness's wall clock starts there)
+    h.period()                                     # sample A out at t = 0
+    answered = h.core.sample_stamp_ns
+    assert h.command(stamp_ns=answered) is None
+    h.now = 0.001
+    h.period()                                     # sample B out at t = 1 ms: owed from now
+    for k in range(49):                            # the same answer to A, every ms: accepted, not late
+        h.now = 0.002 + k * 0.001
+        assert h.command(stamp_ns=answered) is None
+        assert h.period() is not None
+    h.now = 0.0511
+    assert h.period() is None and h.reasons == {'command_timeout'}
+    assert h.core.brake.reasons['command_timeout'].value == pytest.approx(0.0501)
+    assert counts(h.core) == {}
+
+
+def test_wall_command_answering_one_sample_leaves_the_next_one_owed_from_its_own_send_time():
+    h = Harness(command_timeout=0.05, heartbeat_timeout=0.0).start()
+    h.period()                                     # stamped 0 (the harness's wall clock starts there)
+    h.period()                                     # sample A at t = 0
+    a = h.core.sample_stamp_ns
+    h.now = 0.03
+    h.period()                                     # sample B at t = 30 ms
+    h.now = 0.04
+    assert h.command(stamp_ns=a) is None           # A answered after 40 ms: B is still owed, since 30 ms
+    assert h.core.command_watchdog.age() == pytest.approx(0.01)
+    h.now = 0.0801
+    assert h.period() is None and h.reasons == {'command_timeout'}
+
+
+@pytest.mark.parametrize('stamp_ns', [0, None])
+def test_wall_command_without_a_stamp_answers_every_sample(stamp_ns):
+    """A hand-made publisher leaves the stamp 0; /cdlr/torque_command has none: the newest sample counts."""
+    h = Harness(command_timeout=0.05, heartbeat_timeout=0.0).start()
+    for _ in range(100):
+        h.period()
+        h.now += 0.001
+        if stamp_ns is None:
+            assert h.core.torque_command(GOOD) is None
+        else:
+            assert h.core.motor_command(NAMES, GOOD, (), stamp_ns) is None
+    assert not h.core.brake.stopped and counts(h.core) == {}
 
 
 def test_heartbeat_timeout_on_the_injected_clock():
