@@ -200,14 +200,16 @@ class _HandStartTry:
 
 
 def _driver_timing(path: str) -> dict:
-    """The driver's own view of the try: its longest stall and what the heartbeat watchdog saw (ms)."""
+    """The driver's own view of the try: its longest stall and what the heartbeat and command watchdogs saw
+    (ms; a response = how long the oldest unanswered sample had waited when the answer came)."""
     try:
         with open(path, encoding='utf-8') as f:
             stats = json.load(f)
     except (OSError, ValueError):
         return {}
     out = {}
-    for name in ('period_ms', 'own_stall_ms', 'heartbeat_gap_ms', 'heartbeat_response_ms'):
+    for name in ('period_ms', 'own_stall_ms', 'heartbeat_gap_ms', 'heartbeat_response_ms', 'command_gap_ms',
+                 'command_response_ms'):
         if name in stats:
             out[f'{name[:-3]}_max_ms'] = round(stats[name]['max'], 2)
             out[f'{name[:-3]}_n'] = stats[name]['n']
