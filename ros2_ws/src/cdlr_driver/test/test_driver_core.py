@@ -293,6 +293,25 @@ def test_wall_command_answering_one_sample_leaves_the_next_one_owed_from_its_own
     assert h.period() is None and h.reasons == {'command_timeout'}
 
 
+def test_wall_command_watchdog_brakes_a_controller_falling_behind_by_the_timeout():
+    """A controller answering in order at half the sample rate (a starved one working off its queue) falls
+    behind by 0.5 ms per ms: each answer is to a newer sample, but the oldest unanswered one's wait reaches
+    the timeout after ~100 ms, and the drums brake instead of running on ever staler commands."""
+    h = Harness(command_timeout=0.05, heartbeat_timeout=0.0).start()
+    h.period()                                     # stamped 0 (the harness's wall clock starts there)
+    stamps, braked_at = [], None
+    for k in range(200):
+        if h.period() is None:
+            braked_at = k
+            break
+        stamps.append(h.core.sample_stamp_ns)
+        h.now += 0.001
+        if k % 2:
+            assert h.command(stamp_ns=stamps[k // 2]) is None
+    assert h.reasons == {'command_timeout'} and counts(h.core) == {}
+    assert braked_at == pytest.approx(100, abs=3)
+
+
 @pytest.mark.parametrize('stamp_ns', [0, None])
 def test_wall_command_without_a_stamp_answers_every_sample(stamp_ns):
     """A hand-made publisher leaves the stamp 0; /cdlr/torque_command has none: the newest sample counts."""
