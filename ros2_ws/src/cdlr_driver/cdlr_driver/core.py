@@ -172,7 +172,7 @@ class ResponseWatchdog(InputWatchdog):
     clears every sample sent so far.
     """
 
-    MAX_PENDING = 1024          # unanswered samples remembered; the timeout has fired long before
+    MAX_PENDING = 1024          # unanswered samples remembered one by one (1 s at 1 kHz)
 
     def __init__(self, *args, **kwargs):
         super().__init__(*args, **kwargs)
@@ -184,10 +184,13 @@ class ResponseWatchdog(InputWatchdog):
         return self._pending[0][1] if self._pending else None
 
     def sample_sent(self, stamp_ns: int | None = None) -> None:
-        if self.armed and len(self._pending) < self.MAX_PENDING:   # the oldest ones set the age: keep them
-            self._pending.append([stamp_ns, self.clock()])
-        elif not self._pending:
-            self._pending.append([stamp_ns, self.clock()])
+        pending = self._pending
+        if not pending or (self.armed and len(pending) < self.MAX_PENDING):
+            pending.append([stamp_ns, self.clock()])
+        else:
+            # unarmed (nothing is owed yet), or full (a timeout above 1 s): the newest entry stands for this
+            # sample too, with its earlier send time, so the age errs towards an early stop, never a late one
+            pending[-1][0] = stamp_ns
 
     def feed(self, answered_ns: int | None = None) -> bool:
         """An answer arrived (to the sample stamped `answered_ns`, or to every sample when None)."""

@@ -312,6 +312,23 @@ def test_wall_command_watchdog_brakes_a_controller_falling_behind_by_the_timeout
     assert braked_at == pytest.approx(100, abs=3)
 
 
+def test_wall_command_watchdog_beyond_its_pending_memory_errs_towards_an_early_stop(monkeypatch):
+    """More unanswered samples than it remembers one by one (a timeout above 1 s at 1 kHz): the last
+    entry stands for the rest with its earlier send time, so the age is never short."""
+    from cdlr_driver.core import ResponseWatchdog
+    monkeypatch.setattr(ResponseWatchdog, 'MAX_PENDING', 4)
+    h = Harness(command_timeout=5.0, heartbeat_timeout=0.0).start()
+    h.period()                                     # stamped 0 (the harness's wall clock starts there)
+    stamps = []
+    for _ in range(10):                            # samples at 0..9 ms, none answered
+        h.period()
+        stamps.append(h.core.sample_stamp_ns)
+        h.now += 0.001
+    assert h.command(stamp_ns=stamps[3]) is None   # answers the 4th: the 5th (sent at 4 ms) is owed
+    assert h.core.command_watchdog.age() >= h.now - 0.004 - 1e-12
+    assert h.command(stamp_ns=stamps[9]) is None and h.core.command_watchdog.age() == 0.0
+
+
 @pytest.mark.parametrize('stamp_ns', [0, None])
 def test_wall_command_without_a_stamp_answers_every_sample(stamp_ns):
     """A hand-made publisher leaves the stamp 0; /cdlr/torque_command has none: the newest sample counts."""
