@@ -21,6 +21,7 @@ from rclpy.context import Context
 from std_msgs.msg import Bool, Float64
 
 import cdlr_common as rc
+from cdlr_common import fastcdr
 from cdlr_model.metrics import count_switches, error_stats
 
 from .session import LaunchError
@@ -52,12 +53,13 @@ class SessionMonitor:
         self._deep_qos = q
         self._truth_subscription = None      # subscribe_truth(): the lockstep driver waits for it
         n = self.node
-        self._streams = {   # the summary's sample streams (wait_for_publishers: matched before the driver steps)
-            rc.REFERENCE: n.create_subscription(PointStamped, rc.REFERENCE,
-                                                lambda m: self._point(self.reference, m), q),
-            rc.COMMANDED_POSITION: n.create_subscription(PointStamped, rc.COMMANDED_POSITION,
-                                                         lambda m: self._point(self.commanded, m), q),
-            rc.SAFETY_INDEX: n.create_subscription(Float64, rc.SAFETY_INDEX, lambda m: self.index.append(m.data), q)}
+        # the summary's 1 kHz sample streams as CDR bytes read by the project's codec, not as rclpy messages:
+        # ~1 s less CPU per main job on the two cores the graph needs
+        self._streams = {   # (wait_for_publishers: matched before the driver steps)
+            rc.REFERENCE: self._point_stream(rc.REFERENCE, self.reference),
+            rc.COMMANDED_POSITION: self._point_stream(rc.COMMANDED_POSITION, self.commanded),
+            rc.SAFETY_INDEX: fastcdr.subscribe(n, Float64, rc.SAFETY_INDEX, fastcdr.decode_float64,
+                                               self.index.append, q)}
         n.create_subscription(Bool, rc.ESTOP, lambda m: self.estop_events.append((time.monotonic(), m.data)),
                               rc.LATCHED_QOS)
         n.create_subscription(Bool, rc.BRAKE, lambda m: self.brake_events.append((time.monotonic(), m.data)),
@@ -75,8 +77,7 @@ class SessionMonitor:
         publishers the summary pairs it with (wait_for_publishers): no sample is stepped before the monitor
         can pair it, whether the driver is a process of its own or composed with the controller."""
         if self._truth_subscription is None:
-            self._truth_subscription = self.node.create_subscription(
-                PointStamped, self.rc.TRUE_POSITION, lambda m: self._point(self.truth, m), self._deep_qos)
+            self._truth_subscription = self._point_stream(self.rc.TRUE_POSITION, self.truth)
 
     def received(self) -> int:
         """How many samples the summary's streams have brought so far."""
@@ -94,8 +95,10 @@ class SessionMonitor:
             elif time.monotonic() - since >= quiet:
                 return
 
-    def _point(self, store, m):
-        store[self.rc.stamp_to_ns(m.header.stamp)] = (m.point.x, m.point.y, m.point.z)
+    def _point_stream(self, topic: str, store: dict):
+        def keep(m):
+            store[self.rc.stamp_to_ns(m.header.stamp)] = (m.point.x, m.point.y, m.point.z)
+        return fastcdr.subscribe(self.node, PointStamped, topic, fastcdr.decode_point_stamped, keep, self._deep_qos)
 
     def _safety_diag(self, m):
         for i in range(len(m.status)):
