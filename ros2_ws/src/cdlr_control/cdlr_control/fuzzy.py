@@ -158,11 +158,12 @@ class FuzzyGain:
         self.y = np.linspace(-1.0, 1.0, params.output_points)
         self.out_mf = memberships(self.y).T                        # (7, Ny)
         table = rule_table()
-        # one-hot map rule (i, j) -> output set k, as (7, 7, 7)
-        self._onehot = np.zeros((7, 7, 7))
-        for i in range(7):
-            for j in range(7):
-                self._onehot[i, j, table[i, j]] = 1.0
+        # the rules (flat indices i * 7 + j of the firing strengths) of each output set k
+        self._rules_of = [np.flatnonzero(table.ravel() == k) for k in range(7)]
+        # the output samples where set k is above zero: the aggregation takes its max only there (the
+        # other sets clip to 0 and the firing strengths are >= 0, so the result is the same bits)
+        self._support_of = [slice(int(nz[0]), int(nz[-1]) + 1) for nz in (np.flatnonzero(m > 0.0)
+                                                                           for m in self.out_mf)]
         # normalisation of the centroid: a lone NB rule gives y_lo, a lone PB rule y_hi
         self.y_lo = float(centroid(self.y, self.out_mf[0]))
         self.y_hi = float(centroid(self.y, self.out_mf[6]))
@@ -180,9 +181,12 @@ class FuzzyGain:
         for k0 in range(0, a_s.shape[0], chunk):
             ws = a_s[k0:k0 + chunk]
             wd = a_d[k0:k0 + chunk]
-            w = np.minimum(ws[:, :, None], wd[:, None, :])           # (n, 7, 7) firing strengths
-            act = (w[:, :, :, None] * self._onehot[None]).max(axis=(1, 2))   # (n, 7) per output set
-            agg = np.minimum(act[:, :, None], self.out_mf[None]).max(axis=1)  # (n, Ny)
+            w = np.minimum(ws[:, :, None], wd[:, None, :]).reshape(-1, 49)   # (n, 49) firing strengths
+            agg = np.zeros((w.shape[0], self.y.size))                     # (n, Ny)
+            for k in range(7):
+                act = w[:, self._rules_of[k]].max(axis=1)                 # (n,) max of set k's rules
+                sl = self._support_of[k]
+                np.maximum(agg[:, sl], np.minimum(act[:, None], self.out_mf[k, sl]), out=agg[:, sl])
             out[k0:k0 + chunk] = centroid(self.y, agg)
         return out.reshape(shape)
 
@@ -265,7 +269,7 @@ class FuzzyGain:
 
 @functools.lru_cache(maxsize=16)
 def cached_fuzzy_gain(params: FuzzyGainParams) -> FuzzyGain:
-    """A shared FuzzyGain per parameter set (the surface takes ~0.4 s to build; it is read-only)."""
+    """A shared FuzzyGain per parameter set (the surface is read-only; building it takes ~20-40 ms)."""
     return FuzzyGain(params)
 
 
