@@ -256,7 +256,8 @@ class DriverCore:
         self.heartbeats_received = 0
         self.last_index = math.nan
         self.command_watchdog = self._command_watchdog(s, monotonic)
-        self._last_command_step = 0
+        self._last_command_step = 0       # step_index of the last accepted command
+        self._last_heartbeat_step = 0     # step_index of the last heartbeat
         self.heartbeat_watchdog = ResponseWatchdog('awaiting_first_heartbeat', 'heartbeat_timeout',
                                                    s.heartbeat_timeout, monotonic, enabled=s.heartbeat_watched)
         # the index rule's own arming on the tensions the driver publishes (the supervisor arms on the same
@@ -367,6 +368,7 @@ class DriverCore:
     def heartbeat(self, index: float) -> None:
         """An S_index heartbeat; below the threshold (or NaN) it brakes at once."""
         self.heartbeats_received += 1
+        self._last_heartbeat_step = self.step_index
         if self.heartbeat_watchdog.armed:      # the measured gaps size the timeout (docs/realtime.md)
             self.stats.add('heartbeat_gap_ms', self.heartbeat_watchdog.gap() * 1e3)
             self.stats.add('heartbeat_response_ms', self.heartbeat_watchdog.age() * 1e3)
@@ -434,7 +436,13 @@ class DriverCore:
             now = self.wall_ns()
             self.stats.mark('brake_wall_ns', now)
             if len(self.brake_episodes) < 10_000:
-                self.brake_episodes.append({'reason': reason, 'latch_wall_ns': now, 'applied_wall_ns': None})
+                # the periods too: the plant advances one per applied period, a stall of this process
+                # moves the limb not at all (what a dead peer costs the limb: latch/applied_step minus
+                # the step of its last message)
+                self.brake_episodes.append({'reason': reason, 'latch_wall_ns': now, 'applied_wall_ns': None,
+                                            'latch_step': self.step_index, 'applied_step': None,
+                                            'last_command_step': self._last_command_step,
+                                            'last_heartbeat_step': self._last_heartbeat_step})
             self.logger.error(f'BRAKE engaged: {reason} (value {value:.6g}) at t={self.elapsed:.4f} s')
             self.publish_brake(self.brake.stopped)
 
@@ -501,7 +509,7 @@ class DriverCore:
         self._run_watchdogs()
         self._applying_command = not self.brake.engaged
         if self.brake_episodes and self.brake_episodes[-1]['applied_wall_ns'] is None and self.brake.stopped:
-            self.brake_episodes[-1]['applied_wall_ns'] = self.wall_ns()
+            self.brake_episodes[-1].update(applied_wall_ns=self.wall_ns(), applied_step=self.step_index)
         return Actuation(self.cmd_torque, self.cmd_velocity) if self._applying_command else None
 
     def end_period(self) -> None:

@@ -238,6 +238,25 @@ def test_wall_command_timeout_counts_wall_seconds_not_the_drivers_periods():
     assert h.core.brake.reasons['command_timeout'].value == pytest.approx(0.0501)
 
 
+def test_a_brake_episode_records_the_periods_since_each_peers_last_message():
+    """What a dead peer cost the limb in plant periods (the kill benchmark's figure), beside the wall times."""
+    h = Harness(command_timeout=0.05, heartbeat_timeout=0.0).start()
+    for k in range(5):                             # answered periods 0..4, the heartbeat stops after period 2
+        h.period()
+        h.command()
+        if k < 3:
+            h.core.heartbeat(0.5)
+    h.now = 0.01
+    for _ in range(3):                             # the controller falls silent: periods 5, 6, 7 unanswered
+        assert h.period() is not None
+    h.now = 0.0701
+    assert h.period() is None                      # period 8: the timeout latches and the drums lock
+    episode = h.core.brake_episodes[-1]
+    assert episode['reason'] == 'command_timeout' and episode['latch_step'] == episode['applied_step'] == 8
+    assert episode['last_command_step'] == 5 and episode['last_heartbeat_step'] == 3
+    assert h.core.report()['brake_episodes'][-1] == episode
+
+
 def test_wall_command_timeout_counts_from_the_first_unanswered_sample_and_credits_own_stalls():
     h = Harness(command_timeout=0.05, heartbeat_timeout=0.0).start()
     h.now = 1.0                                    # no sample went out for 1 s: nothing was owed

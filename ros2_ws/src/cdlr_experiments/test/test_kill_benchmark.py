@@ -33,3 +33,18 @@ def test_summary_per_victim_leaves_spurious_stops_out_of_the_latencies():
     assert s['fsmva']['kills'] == 21 and s['fsmva']['spurious'] == 1 and s['fsmva']['measured'] == 20
     assert s['fsmva']['p50_ms'] == pytest.approx(59.5) and s['fsmva']['max_ms'] == 69.0
     assert s['fsmva']['reasons'] == ['command_timeout', 'estop'] and s['supervisor']['kills'] == 0
+
+
+def test_periods_without_the_peer_from_the_first_stop_after_the_kill():
+    start_hold = {'reason': 'awaiting_first_command', 'latch_wall_ns': 10, 'applied_step': 0,
+                  'last_command_step': 0, 'last_heartbeat_step': 0}
+    stop = {'reason': 'command_timeout', 'latch_wall_ns': 200, 'applied_step': 1046,
+            'last_command_step': 1000, 'last_heartbeat_step': 1045}
+    assert kill.periods_without_peer([start_hold, stop], 'fsmva', 100) == 46
+    assert kill.periods_without_peer([start_hold, stop], 'supervisor', 100) == 1
+    assert kill.periods_without_peer([start_hold], 'fsmva', 100) is None          # no stop after the kill
+    assert kill.periods_without_peer([{**stop, 'applied_step': None}], 'fsmva', 100) is None   # not applied yet
+    runs = [{'victim': 'fsmva', 'latency_ms': 50.0, 'periods': p, 'spurious': None, 'reason': 'command_timeout',
+             'supervisor_stop': '', 'supervisor_ms': None} for p in (40, 45, 50)]
+    s = kill.summarize(runs)['fsmva']
+    assert s['periods_p50'] == 45.0 and s['periods_max'] == 50

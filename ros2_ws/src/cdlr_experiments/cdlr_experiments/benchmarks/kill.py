@@ -6,6 +6,11 @@ supervisor, and reads the driver's own wall-clock mark of its first stop (its st
 instant of the kill: the brake latency, with the driver's reason and the supervisor's stop. A brake
 before the kill is a spurious stop and is counted as such. One graph per try, victims alternating.
 
+Beside the wall time, the plant's: the control periods the driver applied from the victim's last message
+(its last command or heartbeat) to the first braked period (the stats file's brake episode). The plant
+advances one period per applied period, so this is how long the limb ran without the dead peer; a
+stall of the driver itself lengthens the wall time, not this.
+
 --watchdog S sets the driver's command_timeout and heartbeat_timeout and the supervisor's
 sensor_timeout and controller_timeout (default: the nodes' own defaults, 0.5 s).
 
@@ -26,6 +31,8 @@ import time
 import numpy as np
 
 VICTIMS = {'fsmva': 'controller', 'supervisor': 'supervisor'}
+# the driver's record of each victim's last message (DriverCore.brake_episodes)
+LAST_MESSAGE_STEP = {'fsmva': 'last_command_step', 'supervisor': 'last_heartbeat_step'}
 
 
 def use_transport(name: str | None) -> None:
@@ -53,7 +60,7 @@ def one_kill(victim: str, domain_id: int, workdir: str, watchdog: float | None, 
     import cdlr_common as rc
     from cdlr_bringup.testing import GraphRun
     stats_file = os.path.join(workdir, f'stats_{time.monotonic_ns()}.json')
-    out = {'victim': victim, 'spurious': None, 'latency_ms': None, 'not_armed': False}
+    out = {'victim': victim, 'spurious': None, 'latency_ms': None, 'periods': None, 'not_armed': False}
     topics = {rc.SAFETY_DIAGNOSTICS: DiagnosticArray, rc.DRIVER_DIAGNOSTICS: DiagnosticArray}
     with GraphRun(domain_id, 'e1_variable.yaml', overrides(watchdog, stats_file), topics=topics,
                   latched_topics={rc.BRAKE: Bool}) as g:
@@ -83,12 +90,24 @@ def one_kill(victim: str, domain_id: int, workdir: str, watchdog: float | None, 
     first = min(stops, key=lambda k: marks.get(f'brake_{k}_wall_ns', 1 << 62), default='')
     if 'brake_wall_ns' in marks and out['spurious'] is None and not out['not_armed']:
         out['latency_ms'] = (marks['brake_wall_ns'] - t_kill_ns) * 1e-6
+        out['periods'] = periods_without_peer(stats.get('brake_episodes', []), victim, t_kill_ns)
     out.update(reason=first, reasons=sorted(stops), supervisor_stop=sup['stop'],
                supervisor_ms=(sup['wall_ns'] - t_kill_ns) * 1e-6 if sup['wall_ns'] else None,
                own_stall_max_ms=stats.get('own_stall_ms', {}).get('max', 0.0),
                command_response_max_ms=stats.get('command_response_ms', {}).get('max'),
                heartbeat_response_max_ms=stats.get('heartbeat_response_ms', {}).get('max'))
     return out
+
+
+def periods_without_peer(episodes: list[dict], victim: str, t_kill_ns: int) -> int | None:
+    """Control periods applied from the victim's last message to the first braked period of the first
+    stop after the kill (None: no such stop, or a driver that does not record the steps)."""
+    for e in episodes:
+        if e['latch_wall_ns'] >= t_kill_ns and not e['reason'].startswith('awaiting_'):
+            if e.get('applied_step') is None or e.get(LAST_MESSAGE_STEP[victim]) is None:
+                return None
+            return e['applied_step'] - e[LAST_MESSAGE_STEP[victim]]
+    return None
 
 
 def _supervisor_stop(diagnostics) -> dict:
@@ -112,6 +131,10 @@ def summarize(results: list[dict]) -> dict:
         if len(lat):
             out[victim].update(p50_ms=float(np.percentile(lat, 50)), p99_ms=float(np.percentile(lat, 99)),
                                max_ms=float(lat.max()), min_ms=float(lat.min()))
+        periods = np.array([r['periods'] for r in rs if r.get('periods') is not None])
+        if len(periods):
+            out[victim].update(periods_p50=float(np.percentile(periods, 50)),
+                               periods_p99=float(np.percentile(periods, 99)), periods_max=int(periods.max()))
         sup = [r['supervisor_ms'] for r in rs if r['supervisor_ms'] is not None and not r['spurious']]
         if sup:
             out[victim]['supervisor_p50_ms'] = float(statistics.median(sup))
@@ -160,7 +183,8 @@ def _kills(args) -> list[dict]:
             release_domain_id(domain)
         results.append(r)
         latency = '-' if r['latency_ms'] is None else f"{r['latency_ms']:.1f}"
-        print(f"{k + 1:3d} {victim:10s} brake {latency} ms {r['reason'] or '-'}; "
+        periods = '' if r.get('periods') is None else f" ({r['periods']} periods)"
+        print(f"{k + 1:3d} {victim:10s} brake {latency} ms{periods} {r['reason'] or '-'}; "
               f"supervisor {r['supervisor_stop'] or '-'}"
               f"{' SPURIOUS ' + str(r['spurious']) if r['spurious'] else ''}; own stall max "
               f"{r['own_stall_max_ms']:.1f} ms", flush=True)
