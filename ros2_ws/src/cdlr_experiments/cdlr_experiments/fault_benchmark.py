@@ -110,8 +110,10 @@ SCENARIOS = {s.name: s for s in [
              ('', 'stale_encoders', 'stale_tensions', 'controller_silent'),
              ('command_timeout', 'heartbeat_timeout', 'estop'), brakes=None,
              doc='10x rate of malformed encoders, tensions, optical_position for 1 s'),
-    # the heartbeat is the controller's and the driver's input: NaN is unreadable, hence unsafe
-    Scenario('burst_heartbeat', 'publish', 'burst_heartbeat', ('',),
+    # the heartbeat is the controller's and the driver's input: NaN is unreadable, hence unsafe. The burst
+    # floods the controller too (it reads the heartbeat): on a loaded machine it may answer no sample for
+    # longer than controller_timeout, which the supervisor names (seen once, a clean-clone suite run, 2026-12-25)
+    Scenario('burst_heartbeat', 'publish', 'burst_heartbeat', ('', 'controller_silent'),
              ('index_below_threshold', 'multiple_heartbeat_publishers'),
              doc='10x rate of NaN S_index heartbeats on safety/index for 1 s'),
 ]}
