@@ -9,6 +9,7 @@ from cdlr_control.fuzzy import (
     FuzzyGain,
     FuzzyGainParams,
     cached_fuzzy_gain,
+    centroid,
     memberships,
     rule_table,
     rule_table_labels,
@@ -118,6 +119,19 @@ def test_interpolated_surface_matches_direct_inference(fz):
     assert err.mean() < 0.003
     scalar = np.array([fz.gain(a, b) for a, b in zip(s[:300], sd[:300])])
     assert np.allclose(scalar, interp[:300], atol=1e-12)
+
+
+def test_direct_inference_is_bitwise_the_mamdani_definition_over_every_rule_and_set(fz):
+    """The inference aggregates over each output set's support only; min and max do not round, so it must
+    give the same bits as min/max over all 49 rules and all seven output sets on the whole universe."""
+    rng = np.random.default_rng(3)
+    s_n = np.concatenate([rng.uniform(-1.1, 1.1, 400), CENTRES, CENTRES + 1e-12])
+    sd_n = np.concatenate([rng.uniform(-1.1, 1.1, 400), CENTRES[::-1], CENTRES])
+    w = np.minimum(memberships(s_n)[:, :, None], memberships(sd_n)[:, None, :])      # (n, 7, 7)
+    table = rule_table()
+    act = np.stack([np.where(table == k, w, 0.0).max(axis=(1, 2)) for k in range(7)], axis=1)   # (n, 7)
+    agg = np.minimum(act[:, :, None], fz.out_mf[None]).max(axis=1)                  # (n, Ny)
+    assert np.array_equal(fz.infer_normalised(s_n, sd_n), centroid(fz.y, agg))
 
 
 def test_direct_inference_matches_scikit_fuzzy_controlsystem(fz):
