@@ -2,6 +2,7 @@
 sources the workspace first), so an undeclared dependency fails here as it would for a user; the
 fixtures come from the cdlr_bringup pytest plugin (domain_id, cdlr_graph)."""
 import os
+import tempfile
 
 import pytest
 
@@ -27,3 +28,19 @@ def pytest_collection_modifyitems(config, items):
     for item in items:
         if 'slow' in item.keywords:
             item.add_marker(skip)
+
+
+@pytest.fixture(scope='session', autouse=True)
+def _temp_files_under_pytest_basetemp(tmp_path_factory):
+    """Node logs, parameter files and bags the harness and the tools write go under pytest's basetemp
+    (kept for the last three runs, then removed by pytest), not straight into /tmp, where every run
+    left ~25 directories behind. The domain locks do not move (cdlr_bag.domains)."""
+    base = str(tmp_path_factory.mktemp('tmp', numbered=False))
+    old_env, old_dir = os.environ.get('TMPDIR'), tempfile.tempdir
+    os.environ['TMPDIR'], tempfile.tempdir = base, base      # this worker and the processes it starts
+    yield
+    tempfile.tempdir = old_dir
+    if old_env is None:
+        os.environ.pop('TMPDIR', None)
+    else:
+        os.environ['TMPDIR'] = old_env

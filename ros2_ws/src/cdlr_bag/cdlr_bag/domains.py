@@ -9,14 +9,18 @@ from __future__ import annotations
 
 import itertools
 import os
-import tempfile
+import stat
 
 _counter = itertools.count()
 # Fast DDS maps domain ids to ports; 1..100 are safe on Linux with default port ranges.
 _DOMAIN_BASE = int(os.environ.get('CDLR_TEST_DOMAIN_BASE', '0'))
 
 
-_DOMAIN_LOCK_DIR = os.path.join(tempfile.gettempdir(), 'cdlr_ros_domains')
+# One directory for every process and every user of the machine: not tempfile.gettempdir(), which
+# follows TMPDIR (a shell, a pytest run or a systemd unit with its own TMPDIR would see no one else's
+# reservations). Sticky and world-writable like /tmp, so a colleague's account can add lock files.
+_DOMAIN_LOCK_DIR = os.environ.get('CDLR_DOMAIN_LOCK_DIR', '/tmp/cdlr_ros_domains')
+_DIR_MODE = 0o1777
 _HELD_MAX = 8                 # reservations one process keeps; the oldest is released beyond that
 _held: dict[int, int] = {}    # domain id -> locked file descriptor, oldest first
 
@@ -30,24 +34,54 @@ def allocate_domain_id() -> int:
     graph. One process keeps at most _HELD_MAX ids; the oldest is released when
     it asks for more (every user here runs its graphs one or two at a time).
     """
-    import fcntl
-    os.makedirs(_DOMAIN_LOCK_DIR, exist_ok=True)
+    _ensure_lock_dir()
+    unopenable = 0
     for _ in range(100):
         cand = 1 + (_DOMAIN_BASE + os.getpid() * 13 + next(_counter)) % 100
         if cand in _held:
             continue
-        fd = os.open(os.path.join(_DOMAIN_LOCK_DIR, f'{cand}.lock'), os.O_CREAT | os.O_RDWR, 0o666)
         try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            os.close(fd)
+            fd = _try_lock(cand)
+        except PermissionError:
+            unopenable += 1         # never used unlocked: the next candidate
+            continue
+        if fd is None:
             continue
         _held[cand] = fd
         while len(_held) > _HELD_MAX:
             release_domain_id(next(iter(_held)))
         return cand
+    hint = (f'; {unopenable} of them could not be opened by this user: make the directory sticky and '
+            f'world-writable (chmod 1777 {_DOMAIN_LOCK_DIR}) or set CDLR_DOMAIN_LOCK_DIR') if unopenable else ''
     raise RuntimeError(f'no free ROS_DOMAIN_ID in 1..100: every one is reserved by another process '
-                       f'(lock files in {_DOMAIN_LOCK_DIR})')
+                       f'(lock files in {_DOMAIN_LOCK_DIR}){hint}')
+
+
+def lock_path(domain_id: int) -> str:
+    """The lock file of one domain id (an flock on it is the reservation)."""
+    return os.path.join(_DOMAIN_LOCK_DIR, f'{domain_id}.lock')
+
+
+def _ensure_lock_dir() -> None:
+    os.makedirs(_DOMAIN_LOCK_DIR, exist_ok=True)
+    st = os.stat(_DOMAIN_LOCK_DIR)
+    if st.st_uid == os.geteuid() and stat.S_IMODE(st.st_mode) != _DIR_MODE:
+        os.chmod(_DOMAIN_LOCK_DIR, _DIR_MODE)      # makedirs' mode is masked by the umask
+
+
+def _try_lock(domain_id: int) -> int | None:
+    """An fd holding the id's flock, or None if another process holds it.
+
+    Read-only: flock needs no write access, so a lock file another user created (mode 0644) serves
+    everyone."""
+    import fcntl
+    fd = os.open(lock_path(domain_id), os.O_CREAT | os.O_RDONLY, 0o644)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        os.close(fd)
+        return None
+    return fd
 
 
 def release_domain_id(domain_id: int) -> None:

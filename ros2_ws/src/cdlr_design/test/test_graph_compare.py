@@ -12,7 +12,7 @@ from cdlr_model.config import DEFAULT_CONFIG_PATH
 
 def _locked_elsewhere(domain_id: int) -> bool:
     """True if another open file description holds the id's lock (flock is per open, even in one process)."""
-    fd = os.open(os.path.join(domains._DOMAIN_LOCK_DIR, f'{domain_id}.lock'), os.O_CREAT | os.O_RDWR, 0o666)
+    fd = os.open(domains.lock_path(domain_id), os.O_CREAT | os.O_RDONLY, 0o644)
     try:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except OSError:
