@@ -224,36 +224,33 @@ def _record(args, ros_args: list[str], writer: BagWriter, stop: StopFlag, log):
                 writer.close()
             except BagWriteError:
                 pass
-        _bounded_teardown(node, rclpy, log, 0 if closed else 1)
+        _bounded_teardown(node, rclpy, 0 if closed else 1)
     return recorder, elapsed
 
 
 TEARDOWN_HANG = 5.0     # wall s rclpy's teardown may take once the bag is closed
 
 
-def _bounded_teardown(node, rclpy, log, code: int) -> None:
-    """destroy_node and rclpy.shutdown, at most TEARDOWN_HANG s: then every thread's stack and exit `code` (0
-    once the bag is closed; as cdlr_common.node.shut_down does for the nodes: rclpy's teardown hung a process
-    in CI)."""
+def _bounded_teardown(node, rclpy, code: int) -> None:
+    """destroy_node and rclpy.shutdown, at most TEARDOWN_HANG s: then every thread's stack, and the process
+    ends with SIGALRM if the bag is closed (code 0: the launcher reads it as a clean exit), else with exit
+    code 1. GIL-free, as cdlr_common.node.bound_teardown (not imported: cdlr_bag depends on no other
+    package of the project): rclpy's teardown once hung holding the GIL, and a Python timer never fired."""
     import faulthandler
-    import os
+    import signal
 
-    def hung():
-        log(f'[record] WARNING: rclpy teardown not finished after {TEARDOWN_HANG:g} s; the stacks of every '
-            f'thread follow, then exit {code}')
-        faulthandler.dump_traceback(file=sys.stderr, all_threads=True)
-        sys.stderr.flush()
-        os._exit(code)
-    watchdog = threading.Timer(TEARDOWN_HANG, hung)
-    watchdog.daemon = True
-    watchdog.start()
+    sys.stderr.flush()
+    faulthandler.dump_traceback_later(TEARDOWN_HANG, exit=code != 0, file=sys.stderr)
+    if code == 0:
+        signal.setitimer(signal.ITIMER_REAL, TEARDOWN_HANG + 0.5)
     try:
         if node is not None:
             node.destroy_node()
         if rclpy.ok():
             rclpy.shutdown()
     finally:
-        watchdog.cancel()
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        faulthandler.cancel_dump_traceback_later()
 
 
 def _log_summary(writer: BagWriter, recorder, elapsed: float, log) -> None:

@@ -255,6 +255,10 @@ def report_exits(procs: ProcessGroup, codes: dict, code: int) -> int:
         if child.killed_after is not None:
             print(f'graph: node {name!r} did not stop within {child.killed_after:g} s of SIGINT and was killed; '
                   f'its last output:\n{child.tail(30)}', file=sys.stderr)
+        elif child.teardown_hung:
+            print(f'graph: warning: node {name!r} finished its work, but rclpy\'s teardown (destroy_node, '
+                  f'shutdown) hung; it ended itself (SIGALRM, cdlr_common.node.bound_teardown), counted as a '
+                  f'clean exit. Its threads\' stacks:\n{child.tail(30)}', file=sys.stderr)
     if bad and code == 0:
         print(f'graph: node exit codes {bad}', file=sys.stderr)
         return EXIT_NODE_FAILED

@@ -13,6 +13,10 @@ import subprocess
 import threading
 import time
 
+# A node whose rclpy teardown hung after its work was done ends itself with this signal
+# (cdlr_common.node.bound_teardown; the recorder likewise): read as exit code 0, and named.
+TEARDOWN_HUNG_CODE = -signal.SIGALRM
+
 # how long every node of a graph gets to stop after SIGINT (wall s) before it is killed: a few s on an
 # idle machine, but a 2-core machine running two graphs and a test suite has taken over 10
 STOP_TIMEOUT = 20.0
@@ -35,6 +39,7 @@ class ChildProcess:
         self.proc = subprocess.Popen(self.cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env,
                                      text=True, errors='replace', bufsize=1)
         self.killed_after: float | None = None     # set when it had to be killed after this many s
+        self.teardown_hung = False                 # it ended itself after its work: rclpy's teardown hung
         self._reader = threading.Thread(target=self._pump, name=f'output of {name}', daemon=True)
         self._reader.start()
 
@@ -53,7 +58,13 @@ class ChildProcess:
 
     @property
     def returncode(self) -> int | None:
-        return self.proc.poll()
+        return self._clean(self.proc.poll())
+
+    def _clean(self, code: int | None) -> int | None:
+        if code == TEARDOWN_HUNG_CODE:
+            self.teardown_hung = True
+            return 0
+        return code
 
     def alive(self) -> bool:
         return self.proc.poll() is None
@@ -89,7 +100,7 @@ class ChildProcess:
         self._reader.join(timeout=2.0)
         if self._log is not None and not self._log.closed:
             self._log.close()
-        return code
+        return self._clean(code)
 
     def stop(self, sig=signal.SIGINT, timeout: float = 10.0) -> int:
         self.send_signal(sig)

@@ -4,7 +4,8 @@ import time
 
 import pytest
 
-from cdlr_bringup.processes import ChildProcess
+from cdlr_bringup.launcher import report_exits
+from cdlr_bringup.processes import ChildProcess, ProcessGroup
 
 HANGS = ('import faulthandler, signal, time\n'
          'faulthandler.register(signal.SIGUSR1, all_threads=True)\n'
@@ -36,3 +37,19 @@ def test_a_child_that_stops_is_not_marked_killed():
         assert child.alive(), child.tail()
         time.sleep(0.01)
     assert child.stop(timeout=10.0) != 0 and child.killed_after is None   # KeyboardInterrupt
+
+
+@pytest.mark.timeout(30)
+def test_a_child_that_ended_itself_after_a_hung_teardown_counts_as_clean_and_is_named(capsys):
+    # what cdlr_common.node.bound_teardown does once a node's work is done and rclpy's teardown hangs
+    ends = ('import signal, time; signal.signal(signal.SIGINT, lambda *a: signal.setitimer(signal.ITIMER_REAL, 0.1)); '
+            'print("ready", flush=True); time.sleep(60)')
+    group = ProcessGroup()
+    child = group.start('supervisor', [sys.executable, '-c', ends])
+    while 'ready' not in child.tail():
+        assert child.alive(), child.tail()
+        time.sleep(0.01)
+    codes = group.stop_all(timeout=10.0)
+    assert codes == {'supervisor': 0} and child.teardown_hung and child.killed_after is None
+    assert report_exits(group, codes, 0) == 0
+    assert "node 'supervisor' finished its work, but rclpy's teardown" in capsys.readouterr().err

@@ -2,10 +2,8 @@
 from __future__ import annotations
 
 import faulthandler
-import os
 import signal
 import sys
-import threading
 import time
 from typing import Any, Callable
 
@@ -98,8 +96,12 @@ def install_stop_signals() -> dict:
     return stop
 
 
-# wall s that rclpy's teardown (destroy_node, shutdown) may take before the process reports it and exits
+# wall s that rclpy's teardown (destroy_node, shutdown) may take before the process ends itself
 TEARDOWN_HANG = 5.0
+# How a process whose rclpy teardown hung after its work was done ends: SIGALRM's default action (nothing
+# here handles SIGALRM). The launcher and the test harness read it as a clean exit and say so
+# (cdlr_bringup.processes); an apt install's `ros2 launch` shows exit code -14.
+TEARDOWN_HUNG_SIGNAL = signal.SIGALRM
 
 
 def shut_down(executor, nodes) -> None:
@@ -109,9 +111,9 @@ def shut_down(executor, nodes) -> None:
     exist. Left to garbage collection after destroy_node, that wait's exit on destroyed QoS-event handles
     hung a node's shutdown in CI (rclpy event_handler.__exit__, killed after 20 s). Then each node is
     removed from it: a supervisor once hung in destroy_node (Node.destroy_when_not_in_use) in CI, its node
-    still the executor's. If rclpy's teardown still hangs, after TEARDOWN_HANG s every thread's stack is
-    printed and the process exits 0: the node's work is done, its publishers gone (the close() of each
-    node, which may brake hardware, runs before the limit starts).
+    still the executor's. If rclpy's teardown still hangs, bound_teardown ends the process: the node's
+    work is done, its publishers gone (the close() of each node, which may brake hardware, runs before
+    the bound starts).
     """
     if executor is not None:
         getattr(executor, 'shutdown', lambda timeout_sec=None: True)(timeout_sec=1.0)
@@ -124,24 +126,33 @@ def shut_down(executor, nodes) -> None:
         close = getattr(node, 'close', None)
         if close is not None:
             close()
-    watchdog = threading.Timer(TEARDOWN_HANG, _teardown_hung)
-    watchdog.daemon = True
-    watchdog.start()
+    bound_teardown(TEARDOWN_HANG, work_done=True)
     try:
         for node in reversed(list(nodes)):
             node.destroy_node()
         if rclpy.ok():
             rclpy.shutdown()
     finally:
-        watchdog.cancel()
+        cancel_teardown_bound()
 
 
-def _teardown_hung() -> None:
-    print(f'WARNING: rclpy teardown (destroy_node, shutdown) not finished after {TEARDOWN_HANG:g} s; the '
-          'stacks of every thread follow, then the process exits 0 (its work is done)', file=sys.stderr, flush=True)
-    faulthandler.dump_traceback(file=sys.stderr, all_threads=True)
+def bound_teardown(seconds: float, work_done: bool) -> None:
+    """After `seconds` of wall time every thread's stack goes to stderr and the process ends, whatever it
+    is doing: with TEARDOWN_HUNG_SIGNAL if its work is done, else with exit code 1.
+
+    Neither needs the GIL. rclpy's teardown once hung inside destroy_node holding it, and a
+    threading.Timer watchdog, which needs the GIL to run, never fired (CI, 2026-12-25: the supervisor was
+    killed by the launcher after 19.6 s). faulthandler's watchdog is a C thread, and the kernel delivers
+    the signal."""
     sys.stderr.flush()
-    os._exit(0)
+    faulthandler.dump_traceback_later(seconds, exit=not work_done, file=sys.stderr)
+    if work_done:
+        signal.setitimer(signal.ITIMER_REAL, seconds + 0.5)   # after the stacks are written
+
+
+def cancel_teardown_bound() -> None:
+    signal.setitimer(signal.ITIMER_REAL, 0)
+    faulthandler.cancel_dump_traceback_later()
 
 
 class RateLoop:

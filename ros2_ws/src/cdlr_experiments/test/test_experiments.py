@@ -70,7 +70,8 @@ class TestFixedAdmittanceE1:
     """E1 with the small, medium and large fixed admittance, 3 s each; the analysis CLI and the reader."""
 
     @pytest.fixture(scope='class')
-    def short_runs(self, tmp_path_factory):
+    @classmethod
+    def short_runs(cls, tmp_path_factory):
         return _run_short(tmp_path_factory, FIXED)
 
     @pytest.mark.timeout(900)
@@ -159,7 +160,8 @@ class TestVariableAdmittanceAndE2:
     """E1 with the variable admittance (9 s: the switch at the reversal) and E2 group none (6.5 s)."""
 
     @pytest.fixture(scope='class')
-    def short_runs(self, tmp_path_factory):
+    @classmethod
+    def short_runs(cls, tmp_path_factory):
         return _run_short(tmp_path_factory, VARIABLE_AND_E2)
 
     @pytest.mark.timeout(900)
