@@ -53,11 +53,16 @@ def test_jacobian_matches_finite_differences(P):
 @given(box, st.tuples(*[st.floats(-0.5, 0.5)] * 3).map(np.array),
        st.tuples(*[st.floats(-2, 2)] * 3).map(np.array))
 def test_length_rates_and_accelerations_match_finite_differences(P, V, A):
+    # Richardson-extrapolated central differences (error O(h^4)): the plain ones' truncation term,
+    # h^2/6 times the third derivative, reached 1.9e-7 for a cable 8 cm from its pulley
+    # (P = (0.031, 1.625, 0.75), V = 0.5 m/s on each axis)
     h = 1e-4
     path = lambda t: P + V * t + 0.5 * A * t * t  # noqa: E731
     L = lambda t: cable_lengths(B, path(t))  # noqa: E731
-    np.testing.assert_allclose(length_rates(B, P, V), (L(h) - L(-h)) / (2 * h), atol=1e-7)
-    np.testing.assert_allclose(length_accelerations(B, P, V, A), (L(h) - 2 * L(0) + L(-h)) / h ** 2, atol=1e-4)
+    rate = lambda k: (L(k) - L(-k)) / (2 * k)  # noqa: E731
+    accel = lambda k: (L(k) - 2 * L(0) + L(-k)) / k ** 2  # noqa: E731
+    np.testing.assert_allclose(length_rates(B, P, V), (4 * rate(h / 2) - rate(h)) / 3, atol=1e-7)
+    np.testing.assert_allclose(length_accelerations(B, P, V, A), (4 * accel(h / 2) - accel(h)) / 3, atol=1e-4)
 
 
 def test_batch_shapes_broadcast():
