@@ -60,7 +60,8 @@ def supervise(procs: ProcessGroup, wall_timeout: float, finished: str | None) ->
     while True:
         if finished is not None and procs.children[finished].returncode == 0:
             return
-        failed = procs.exited()
+        # the driver may end between the line above and this one: its exit 0 is the normal end, not a failure
+        failed = procs.exited(expected={finished} if finished is not None else frozenset())
         if failed:
             raise LaunchError('; '.join(c.describe_exit() for c in failed) + '\nstopping the graph')
         if wall_timeout and time.monotonic() - t0 > wall_timeout:

@@ -53,3 +53,28 @@ def test_a_child_that_ended_itself_after_a_hung_teardown_counts_as_clean_and_is_
     assert codes == {'supervisor': 0} and child.teardown_hung and child.killed_after is None
     assert report_exits(group, codes, 0) == 0
     assert "node 'supervisor' finished its work, but rclpy's teardown" in capsys.readouterr().err
+
+
+class _EndsBetweenPolls:
+    """A driver whose exit 0 lands between supervise()'s two looks at it (seen once in a clean-clone run:
+    'node driver exited with code 0', the session failed)."""
+
+    def __init__(self):
+        self.polls = 0
+        self.name, self.cmd, self.killed_after = 'driver', ['/x/driver'], None
+
+    @property
+    def returncode(self):
+        self.polls += 1
+        return None if self.polls == 1 else 0
+
+    def describe_exit(self):
+        return "node 'driver' exited with code 0"
+
+
+def test_supervise_takes_a_driver_ending_between_its_two_looks_as_the_normal_end():
+    from cdlr_bringup.launcher import supervise
+    group = ProcessGroup()
+    driver = group.children['driver'] = _EndsBetweenPolls()
+    supervise(group, wall_timeout=5.0, finished='driver')        # returns; raised LaunchError before the fix
+    assert driver.polls >= 3
