@@ -84,6 +84,19 @@ def _try_lock(domain_id: int) -> int | None:
     return fd
 
 
+def reservation_fd(domain_id) -> int | None:
+    """The open lock file of a domain id this process holds, or None.
+
+    A child process started with it open (Popen's pass_fds) holds the reservation too: flock belongs to
+    the open file, so the id stays reserved until the last of them closes it. A graph whose launcher
+    or test process was killed keeps its domain as long as any of its nodes lives on.
+    """
+    try:
+        return _held.get(int(domain_id))
+    except (TypeError, ValueError):
+        return None
+
+
 def release_domain_id(domain_id: int) -> None:
     """Give a reserved domain id back (no-op if this process does not hold it)."""
     fd = _held.pop(domain_id, None)

@@ -13,6 +13,8 @@ import subprocess
 import threading
 import time
 
+from cdlr_bag import domains
+
 # A node whose rclpy teardown hung after its work was done ends itself with this signal
 # (cdlr_common.node.bound_teardown; the recorder likewise): read as exit code 0, and named.
 TEARDOWN_HUNG_CODE = -signal.SIGALRM
@@ -36,8 +38,12 @@ class ChildProcess:
         self._echo = echo
         self._tail = collections.deque(maxlen=tail_lines)
         self._log = open(log_path, 'w', encoding='utf-8') if log_path else None
+        # the child holds its domain's reservation too (cdlr_bag.domains): if this process is killed, the
+        # nodes that outlive it keep their domain from the next graph
+        lock = domains.reservation_fd((os.environ if env is None else env).get('ROS_DOMAIN_ID'))
         self.proc = subprocess.Popen(self.cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env,
-                                     text=True, errors='replace', bufsize=1)
+                                     text=True, errors='replace', bufsize=1,
+                                     pass_fds=() if lock is None else (lock,))
         self.killed_after: float | None = None     # set when it had to be killed after this many s
         self.teardown_hung = False                 # it ended itself after its work: rclpy's teardown hung
         self._reader = threading.Thread(target=self._pump, name=f'output of {name}', daemon=True)

@@ -78,3 +78,33 @@ def test_supervise_takes_a_driver_ending_between_its_two_looks_as_the_normal_end
     driver = group.children['driver'] = _EndsBetweenPolls()
     supervise(group, wall_timeout=5.0, finished='driver')        # returns; raised LaunchError before the fix
     assert driver.polls >= 3
+
+
+def _held_elsewhere(domain_id):
+    """What a third process sees: is the id's reservation held?"""
+    import subprocess
+    code = ('import fcntl, os; from cdlr_bag import domains\n'
+            f'fd = os.open(domains.lock_path({domain_id}), os.O_CREAT | os.O_RDONLY)\n'
+            'try:\n    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB); print("free")\n'
+            'except OSError:\n    print("held")\n')
+    return subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, timeout=60,
+                          check=True).stdout.strip()
+
+
+@pytest.mark.timeout(60)
+def test_a_node_holds_its_domain_after_the_process_that_reserved_it_let_go():
+    import os
+
+    from cdlr_bag.domains import allocate_domain_id, release_domain_id
+    d = allocate_domain_id()
+    child = ChildProcess('orphan', [sys.executable, '-c', 'import time; print("ready", flush=True); time.sleep(60)'],
+                         env={**os.environ, 'ROS_DOMAIN_ID': str(d)})
+    try:
+        while 'ready' not in child.tail():
+            assert child.alive(), child.tail()
+            time.sleep(0.01)
+        release_domain_id(d)                  # as if the launcher or the test process had been killed
+        assert _held_elsewhere(d) == 'held'   # the node that lives on keeps the next graph out
+    finally:
+        child.kill()
+    assert _held_elsewhere(d) == 'free'
