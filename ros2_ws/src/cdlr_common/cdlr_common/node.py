@@ -141,8 +141,8 @@ def bound_teardown(seconds: float, work_done: bool) -> None:
     is doing: with TEARDOWN_HUNG_SIGNAL if its work is done, else with exit code 1.
 
     Neither needs the GIL. rclpy's teardown once hung inside destroy_node holding it, and a
-    threading.Timer watchdog, which needs the GIL to run, never fired (CI, 2026-12-25: the supervisor was
-    killed by the launcher after 19.6 s). faulthandler's watchdog is a C thread, and the kernel delivers
+    threading.Timer watchdog, which needs the GIL to run, never fired (a clean-clone suite run, 2026-12-25: the
+    supervisor killed by the launcher after 19.6 s). faulthandler's watchdog is a C thread, and the kernel delivers
     the signal."""
     sys.stderr.flush()
     faulthandler.dump_traceback_later(seconds, exit=not work_done, file=sys.stderr)
