@@ -5,10 +5,11 @@ The same node classes as their own executables (cdlr_safety's SupervisorNode, cd
 FsmvaNode, cdlr_driver's DriverNode), built in one rclpy context and added to one executor; the
 driver's loop spins it, so a lockstep step runs the driver, the controller and the supervisor in
 one thread with no process hand-over. The control loop's streams between the composed nodes (the
-sensor samples, the command, the S_index: loop_streams) are handed over in process as CDR bytes
-(cdlr_common.inprocess: no executor pass per message); every message also goes through rmw and Fast
-DDS, so every other reader (a supervisor apart, the launcher's monitor, a recorder, RViz) sees the
-same topics; the rest (e-stop, brake, /clock, ...) goes through DDS only. What it gives up is process isolation: a node
+sensor samples, the command, the S_index, and the e-stop and brake flags in their order among them:
+loop_streams) are handed over in process as CDR bytes (cdlr_common.inprocess: no executor pass per
+message); every message also goes through rmw and Fast DDS, so every other reader (a supervisor
+apart, the launcher's monitor, a recorder, RViz) sees the same topics; the rest (/clock, the
+diagnostics, ...) goes through DDS only. What it gives up is process isolation: a node
 that crashes or hangs takes the others with it, and one node's run-time load delays the others.
 For lockstep runs (deterministic: the same summary as separate processes, tested in
 test_compose.py); a wall-clock robot keeps the supervisor in a process of its own.
@@ -73,8 +74,8 @@ def compose_commands(commands: list[tuple[str, list[str]]], chosen=tuple(COMPOSA
 def loop_streams(keys) -> list[str]:
     """The control loop's streams the nodes `keys` publish: between composed nodes they go in process."""
     from cdlr_common import topics
-    published = {'supervisor': (topics.SAFETY_INDEX,), 'controller': (topics.MOTOR_COMMAND,),
-                 'driver': (topics.ENCODERS, topics.TENSIONS, topics.OPTICAL_POSITION)}
+    published = {'supervisor': (topics.ESTOP, topics.SAFETY_INDEX), 'controller': (topics.MOTOR_COMMAND,),
+                 'driver': (topics.ENCODERS, topics.TENSIONS, topics.OPTICAL_POSITION, topics.BRAKE)}
     return [t for key in keys for t in published[key]]
 
 

@@ -67,7 +67,8 @@ def _summary(domain_id, tmp_path, name, *args):
     # arming): S_index stops it at once (e-stop, brake, the stop reason)
     (('e1_variable.yaml', '--duration', '0.5', '--preset', 'realistic', '--set', 'cdlr_fsmva.limb_start=false',
       '--set', 'cdlr_safety_supervisor.start_pretension=0.0', '--set', 'cdlr_driver.index_arm_tension=0.0'),
-     {('--compose',): {compose.COMPOSED: 0, 'viz': 0}}),
+     {('--compose',): {compose.COMPOSED: 0, 'viz': 0},
+      ('--compose=controller,driver',): {'supervisor': 0, compose.COMPOSED: 0, 'viz': 0}}),
 ])
 def test_composed_gives_the_summary_of_separate_processes(domain_id, tmp_path, session, variants):
     codes, separate = _summary(domain_id, tmp_path, 'separate', *session)
@@ -80,21 +81,9 @@ def test_composed_gives_the_summary_of_separate_processes(domain_id, tmp_path, s
         composed_codes, composed = _summary(domain_id, tmp_path, f'composed{i}', *session,
                                             *[bag if o == 'BAG' else o for o in options])
         assert composed_codes == expected_codes, options
-        if separate['estop']:
-            # after an e-stop the controller freezes when the e-stop / brake message arrives, not on a sample;
-            # once, on a loaded clean clone, the tracking after the stop differed (0.134 vs 0.138 mm RMSE), all
-            # else equal. Not reproduced idle (3 + 3 runs equal); the suspected cause, a message lost on the
-            # loopback and repaired after the next sample, is not verified (docs/sessions.md). Everything up to
-            # the stop stays exact; the tracking after it within 5 %, the admittance's range within 0.1 % (seen
-            # once too: M_d's largest 34928.4 vs 34931.6 kg).
-            for key in ('tracking_vs_reference', 'tracking_vs_commanded'):
-                assert composed.pop(key)['rmse_mm'] == pytest.approx(separate[key]['rmse_mm'], rel=0.05), options
-            for key, bounds in composed.pop('admittance_range').items():
-                assert bounds == pytest.approx(separate['admittance_range'][key], rel=1e-3), (options, key)
-            after_stop = ('tracking_vs_reference', 'tracking_vs_commanded', 'admittance_range')
-            assert composed == {k: v for k, v in separate.items() if k not in after_stop}, options
-        else:
-            assert composed == separate, options
+        # after an e-stop too: the stop applies from a sample fixed by its place among the samples
+        # (cdlr_control.gate), not by when it is served
+        assert composed == separate, options
         if 'BAG' in options:
             from cdlr_bag.reader import BagReader
             counts = {name: t.message_count for name, t in BagReader(bag).topics.items()}

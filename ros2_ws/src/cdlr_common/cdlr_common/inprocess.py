@@ -19,6 +19,12 @@ What it changes, and only in a composed process (:func:`activate`):
   `get_subscription_count()` adds them (the lockstep start counts its readers with it);
 * with CDLR_FAST_CODEC=0 (messages, not bytes) the bus is off: everything goes through DDS.
 
+The two stop flags (the supervisor's e-stop, the driver's brake) go on the bus as well as through
+DDS, and their subscribers hear both (:func:`subscribe_flag`): on the bus a stop keeps its place
+among the streams (the e-stop before the S_index of the sample that latched it, the brake before
+the next encoder sample), so a composed controller freezes before the sample after the stop, at
+the same sample in every run, and still hears an e-stop from any other process.
+
 A subscription's QoS depth bounds what waits for it (KEEP_LAST, as DDS would keep); nothing is
 lost in lockstep, where every answer is awaited before the next sample.
 """
@@ -125,6 +131,32 @@ def subscribe_raw(node, msg_type, topic: str, callback: Callable[[bytes], None],
     if BUS is not None and BUS.serves(topic):
         return BUS.subscribe(topic, callback, qos.depth)
     return node.create_subscription(msg_type, topic, callback, qos, raw=True)
+
+
+def subscribe_flag(node, topic: str, callback: Callable[[bool, str], None], qos):
+    """A latched std_msgs/Bool stop flag (topics.ESTOP, topics.BRAKE) through DDS, and also on the bus when
+    this process publishes it: callback(on, path) with path 'dds' or 'bus'. The subscriber combines the two
+    paths: a stop holds while either says stop (cdlr_control.gate, combined_flag)."""
+    from std_msgs.msg import Bool
+
+    from . import fastcdr
+
+    sub = node.create_subscription(Bool, topic, lambda msg: callback(bool(msg.data), 'dds'), qos)
+    if BUS is not None and BUS.serves(topic):
+        BUS.subscribe(topic, lambda buf: callback(fastcdr.decode_bool(buf), 'bus'), qos.depth)
+    return sub
+
+
+def combined_flag(callback: Callable[[bool], None]) -> Callable[[bool, str], None]:
+    """A subscribe_flag callback that hands callback(on) the OR of each path's newest value: the first path
+    to say stop stops, both must have cleared to clear (a DDS copy served after the bus's newer value cannot
+    undo it for longer than its own delivery)."""
+    newest: dict[str, bool] = {}
+
+    def deliver(on: bool, path: str = 'dds') -> None:
+        newest[path] = bool(on)
+        callback(any(newest.values()))
+    return deliver
 
 
 def serve(executor, timeout: float) -> None:

@@ -29,6 +29,8 @@ class FakeNode:
 
     def create_subscription(self, msg_type, topic, callback, qos, raw=False):
         self.dds_subscriptions.append((topic, raw))
+        self.dds_callbacks = getattr(self, 'dds_callbacks', {})
+        self.dds_callbacks[topic] = callback
         return 'dds'
 
 
@@ -105,6 +107,49 @@ def test_serve_drains_the_bus_first_else_spins_the_executor(bus):
     assert got == [b'm'] and spun == []
     inprocess.serve(executor, 0.5)
     assert spun == [0.5]
+
+
+def test_a_stop_flag_keeps_its_place_among_the_streams_and_says_its_path(bus):
+    from std_msgs.msg import Bool
+    got = []
+    node = FakeNode()
+    inprocess.subscribe_flag(node, '/t/a', lambda on, path: got.append((path, on)), QOS)
+    inprocess.subscribe_raw(node, None, '/t/b', lambda b: got.append(('stream', b)), QOS)
+    flag, stream = inprocess.publisher(node, Bool, '/t/a', QOS), inprocess.publisher(node, None, '/t/b', QOS)
+    flag.publish(Bool(data=True))           # a plain message: serialized for the bus
+    stream.publish(b'k')
+    bus.drain()
+    assert got == [('bus', True), ('stream', b'k')]
+    assert node.dds_subscriptions == [('/t/a', False)] and flag._pub.sent == [Bool(data=True)]
+    node.dds_callbacks['/t/a'](Bool(data=True))     # the DDS copy
+    assert got[-1] == ('dds', True)
+
+
+def test_a_combined_flag_stops_on_either_path_and_clears_on_both():
+    got = []
+    deliver = inprocess.combined_flag(got.append)
+    deliver(True, 'bus')
+    deliver(True, 'dds')
+    deliver(False, 'bus')                   # cleared on the bus, the DDS copy still says stop
+    assert got == [True, True, True]
+    deliver(False, 'dds')
+    assert got[-1] is False
+    deliver(True)                           # another process's e-stop, through DDS alone
+    assert got[-1] is True
+
+
+def test_a_stop_flag_outside_a_composed_process_is_dds_alone():
+    previous = inprocess.BUS
+    try:
+        inprocess.BUS = None
+        from std_msgs.msg import Bool
+        got = []
+        node = FakeNode()
+        inprocess.subscribe_flag(node, '/t/a', lambda on, path: got.append((on, path)), QOS)
+        node.dds_callbacks['/t/a'](Bool(data=True))
+        assert got == [(True, 'dds')]
+    finally:
+        inprocess.BUS = previous
 
 
 def test_no_bus_outside_a_composed_process():

@@ -22,7 +22,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PointStamped, WrenchStamped
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Bool, Float64
+from std_msgs.msg import Float64
 
 import cdlr_common as rc
 from cdlr_common import fastcdr, inprocess, profiling
@@ -95,6 +95,9 @@ class FsmvaNode(Node):
         self.pub_force = self.create_publisher(WrenchStamped, rc.INTERACTION_FORCE, q)
         self.pub_state = self.create_publisher(DiagnosticArray, rc.CONTROLLER_STATE, rc.STATUS_QOS)
         self.sync = rc.StampSync(self.on_sample, exact=p['sync_mode'] == 'exact')
+        # the e-stop before the S_index, the brake after the sensor streams: the order in which their
+        # publishers send them, for an executor that serves ready subscriptions in creation order (gate.py)
+        inprocess.subscribe_flag(self, rc.ESTOP, self.on_estop, rc.LATCHED_QOS)
         # the hot streams as CDR bytes (cdlr_common.fastcdr; the same bytes rclpy would write)
         self.fast = fastcdr.ENABLED
         self.enc_command = fastcdr.JointStateEncoder(rc.MOTOR_NAMES)
@@ -105,8 +108,7 @@ class FsmvaNode(Node):
                                     lambda b: self.on_index_value(fastcdr.read_float64(b)), q)
         else:
             self.create_subscription(Float64, rc.SAFETY_INDEX, self.on_index, q)
-        self.create_subscription(Bool, rc.ESTOP, self.on_estop, rc.LATCHED_QOS)
-        self.create_subscription(Bool, rc.BRAKE, self.on_brake, rc.LATCHED_QOS)
+        inprocess.subscribe_flag(self, rc.BRAKE, self.on_brake, rc.LATCHED_QOS)
         self._update_freeze()
         params = self.ctrl.get_parameters()
         self.get_logger().info(
@@ -125,6 +127,7 @@ class FsmvaNode(Node):
                 or not (rc.all_finite(msg.position) and rc.all_finite(msg.velocity)):
             self.rejected['encoders'] += 1
             return
+        self.gate.encoder_arrived()
         self.sync.push_primary(msg)
 
     def on_tensions(self, msg: JointState):
@@ -150,12 +153,12 @@ class FsmvaNode(Node):
             self._update_freeze()
         self._drain()
 
-    def on_estop(self, msg: Bool):
-        self.gate.set_estop(msg.data)
+    def on_estop(self, latched: bool, path: str = 'dds'):
+        self.gate.set_estop(latched, path)
         self._update_freeze()
 
-    def on_brake(self, msg: Bool):
-        self.gate.set_brake(msg.data)
+    def on_brake(self, braked: bool, path: str = 'dds'):
+        self.gate.set_brake(braked, path)
         self._update_freeze()
 
     def _update_freeze(self):
@@ -187,6 +190,8 @@ class FsmvaNode(Node):
         t = rc.stamp_to_ns(enc.header.stamp) * 1e-9
         tracker, self.tracker_buf = self.tracker_buf, []
         index, age = self.gate.index_for_step(t)
+        if self.gate.paired:
+            self._update_freeze()         # a stop that applies from this sample on (gate.py)
         with profiling.section('compute controller'):
             cmd, status = self.ctrl.step(t, enc.position, enc.velocity, ten.effort, tracker=tracker or None,
                                          s_index=index, s_index_age=age)

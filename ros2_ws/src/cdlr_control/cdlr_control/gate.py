@@ -14,6 +14,31 @@ started in. Lockstep starts in step (no start wait).
 
 Freeze: the e-stop or the driver's brake freezes the controller; when both
 are off again it resumes (the reference continues from where it froze).
+Each flag may come by two paths (DDS, and the in-process bus of a composed
+process: cdlr_common.inprocess); a stop holds while any path says stop.
+
+Lockstep (paired): a stop applies from a sample fixed by where its publisher
+put it among the samples, not by how late it is served, so that every run
+freezes at the same sample:
+
+* the supervisor publishes an e-stop that latched at sample j between the
+  S_index of j - 1 and that of j: it applies from sample j + 1 (the indices
+  received when it is served, plus one);
+* the driver publishes its brake between two encoder samples: it applies from
+  the first sample published after it (the encoder samples received when it
+  is served).
+
+That needs the flag served in its publisher's order with the streams: the
+in-process bus keeps the publish order, the EventsExecutor (the default,
+cdlr_common.node.make_executor) serves in arrival order, which one publisher's
+messages keep. (With CDLR_EXECUTOR=single an executor serves the ready
+subscriptions in creation order: the node subscribes to the e-stop before
+the S_index and to the brake after the streams, right unless messages of
+two samples wait at once.) Not so: a sample whose inputs were in before the
+stop arrived is computed frozen or not depending on the arrival, and a stop
+is never applied later than one sample after it is served.
+A clear (the reset) applies when served. Otherwise (wall clock) a flag applies
+when it arrives.
 
 Lockstep pairing (lockstep and wait_for_index): sample k is computed only once
 the S_index of sample k - 1 has arrived, and uses exactly that index, whatever
@@ -50,8 +75,11 @@ class ControlGate:
         self.index_count = 0                # S_index samples received
         self.index_history: dict[int, float] = {}   # lockstep: sequence number -> S_index
         self.index_rx_t: float | None = None        # sensor time of the last sample when the index arrived
-        self.estop = False
+        self.estop = False                  # some path says e-stop (as served; it may apply from a later sample)
         self.brake = False
+        self._estop_paths: dict[str, int | None] = {}     # path -> from which sample it holds (None: clear)
+        self._brake_paths: dict[str, int | None] = {}
+        self.encoders_received = 0          # lockstep: encoder samples received (the brake's reference)
         self.awaiting_start = not self.lockstep
         self.last_t = 0.0                   # sensor time of the last computed sample
         self.processed = 0                  # samples computed
@@ -73,11 +101,32 @@ class ControlGate:
         self.index_rx_t = self.last_t
         return readable
 
-    def set_estop(self, on: bool) -> None:
-        self.estop = bool(on)
+    def encoder_arrived(self) -> None:
+        """An encoder sample was received (lockstep: where the driver's brake falls among the samples)."""
+        self.encoders_received += 1
 
-    def set_brake(self, on: bool) -> None:
-        self.brake = bool(on)
+    def set_estop(self, on: bool, path: str = 'dds') -> None:
+        """The supervisor's e-stop by one path ('dds', 'bus'); a repeat keeps the sample it applies from."""
+        self._set(self._estop_paths, on, path, self.index_count + 1)
+        self.estop = any(v is not None for v in self._estop_paths.values())
+
+    def set_brake(self, on: bool, path: str = 'dds') -> None:
+        """The driver's brake by one path; a repeat keeps the sample it applies from."""
+        self._set(self._brake_paths, on, path, self.encoders_received)
+        self.brake = any(v is not None for v in self._brake_paths.values())
+
+    def _set(self, paths: dict, on: bool, path: str, paired_start: int) -> None:
+        """One path's flag: a new stop applies from paired_start (lockstep) or at once; a repeat, or the same
+        stop by the other path, keeps the earliest sample already set."""
+        if not on:
+            paths[path] = None
+        elif paths.get(path) is None:
+            held = [v for v in paths.values() if v is not None]
+            paths[path] = min([paired_start if self.paired else 0, *held])
+
+    def _holds(self, paths: dict) -> bool:
+        """Whether a flag holds the next sample to compute (sample number `processed`)."""
+        return any(start is not None and self.processed >= start for start in paths.values())
 
     # ---- start and freeze ---------------------------------------------------
     def transition(self, frozen: bool) -> Transition | None:
@@ -89,9 +138,10 @@ class ControlGate:
                 return None
             self.awaiting_start = False
             return Transition(RESUME, 'heartbeat received: reference started')
-        hold = self.estop or self.brake
+        estop, brake = self._holds(self._estop_paths), self._holds(self._brake_paths)
+        hold = estop or brake
         if hold and not frozen:
-            return Transition(FREEZE, 'frozen: ' + ('e-stop' if self.estop else 'driver brake'), warning=True)
+            return Transition(FREEZE, 'frozen: ' + ('e-stop' if estop else 'driver brake'), warning=True)
         if not hold and frozen:
             return Transition(RESUME, 'resumed after reset', warning=True)
         return None

@@ -136,3 +136,79 @@ def test_lockstep_without_the_supervisor_does_not_wait():
     out = _run_lockstep(gate, [('sample', 0), ('sample', 1), ('index', 0.5), ('sample', 2)])
     assert [k for k, _, _ in out] == [0, 1, 2]
     assert out[2][1] == 0.5
+
+
+def _lockstep_with_stops(events):
+    """Feed a paired lockstep gate ('enc', k) encoder samples (pushed as sample k), ('index', k), ('estop',
+    path), ('brake', path) in the order served; return the samples computed frozen."""
+    gate, ctrl = ControlGate(lockstep=True, wait_for_index=True), Controller()
+    frozen = []
+    for kind, value in events:
+        if kind == 'enc':
+            gate.encoder_arrived()
+            gate.push(value)
+        elif kind == 'index':
+            gate.index_arrived(0.5)
+        elif kind == 'estop':
+            gate.set_estop(True, value)
+        else:
+            gate.set_brake(True, value)
+        ctrl.apply(gate.transition(ctrl.frozen), gate)
+        while (k := gate.next_sample()) is not None:
+            gate.index_for_step(k * 1e-3)
+            ctrl.apply(gate.transition(ctrl.frozen), gate)      # as the node does before each step
+            if ctrl.frozen:
+                frozen.append(k)
+            gate.step_done()
+    return frozen
+
+
+START = [('enc', 0), ('index', 0), ('enc', 1), ('index', 1), ('enc', 2)]
+
+
+@pytest.mark.parametrize('path', ['dds', 'bus'])
+@pytest.mark.parametrize('sample_3_in_first', [True, False])
+def test_lockstep_estop_applies_from_the_sample_after_the_latching_one(path, sample_3_in_first):
+    # the supervisor latched at sample 3 and published the e-stop between index 2 and index 3; the driver's
+    # copy of sample 3 may reach the controller before or after it (a publisher preempted between readers)
+    sample_3 = [('enc', 3)]
+    middle = sample_3 + [('index', 2), ('estop', path)] if sample_3_in_first else \
+        [('index', 2), ('estop', path)] + sample_3
+    events = START + middle + [('index', 3), ('enc', 4), ('index', 4), ('enc', 5)]
+    assert _lockstep_with_stops(events) == [4, 5]
+
+
+@pytest.mark.parametrize('path', ['dds', 'bus'])
+def test_lockstep_brake_applies_from_the_first_sample_published_after_it(path):
+    # the driver braked on heartbeat 2, after publishing sample 2 and before sample 3; sample 2 is computed
+    # only when index 1 is in, after the brake was served
+    events = [('enc', 0), ('index', 0), ('enc', 1), ('enc', 2), ('brake', path), ('index', 1), ('index', 2),
+              ('enc', 3), ('index', 3), ('enc', 4)]
+    assert _lockstep_with_stops(events) == [3, 4]
+
+
+def test_a_repeated_estop_keeps_its_sample_and_both_paths_must_clear():
+    gate = ControlGate(lockstep=True)
+    gate.set_estop(True, 'bus')                      # from sample 1
+    for _ in range(3):
+        gate.index_arrived(0.5)
+        gate.index_for_step(0.0)
+        gate.step_done()
+    gate.set_estop(True, 'bus')                      # the periodic republish
+    gate.set_estop(True, 'dds')                      # and the DDS copy, served later
+    assert gate._estop_paths == {'bus': 1, 'dds': 1}        # the same stop: the earliest sample
+    gate.set_estop(False, 'bus')
+    assert gate.estop and gate.transition(True) is None      # the DDS copy still holds
+    gate.set_estop(False, 'dds')
+    assert not gate.estop and gate.transition(True).action == RESUME
+
+
+def test_wall_clock_flags_apply_when_they_arrive():
+    gate = ControlGate(lockstep=False)
+    gate.set_estop(True, 'dds')
+    assert gate.awaiting_start and gate.estop
+    gate.awaiting_start = False
+    assert gate.transition(False).message == 'frozen: e-stop'
+    gate.set_estop(False, 'dds')
+    gate.set_brake(True, 'bus')
+    assert gate.transition(False).message == 'frozen: driver brake'

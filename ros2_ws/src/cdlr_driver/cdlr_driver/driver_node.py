@@ -209,7 +209,7 @@ class DriverNode(Node):
         self.pub_opt = inprocess.publisher(self, PointStamped, rc.OPTICAL_POSITION, q)
         self.pub_true = self.create_publisher(PointStamped, rc.TRUE_POSITION, q)
         self.pub_leg = self.create_publisher(PoseArray, rc.LEG, q)
-        self.pub_brake = self.create_publisher(Bool, rc.BRAKE, rc.LATCHED_QOS)
+        self.pub_brake = inprocess.publisher(self, Bool, rc.BRAKE, rc.LATCHED_QOS)     # composed: in its order too
         self.pub_run_ended = self.create_publisher(Bool, rc.DRIVER_RUN_ENDED, rc.LATCHED_QOS)
         self.pub_run_ended.publish(Bool(data=False))
         self.pub_diag = self.create_publisher(DiagnosticArray, rc.DRIVER_DIAGNOSTICS, rc.STATUS_QOS)
@@ -224,6 +224,9 @@ class DriverNode(Node):
         self.fast = fastcdr.ENABLED
         self.enc_encoders = fastcdr.JointStateEncoder(rc.MOTOR_NAMES)
         self.enc_tensions = fastcdr.JointStateEncoder(rc.CABLE_NAMES)
+        # the e-stop first: an executor serves the ready subscriptions in creation order, so an e-stop that came
+        # with the heartbeat (the supervisor publishes it first) is applied before it, whatever the wait saw
+        inprocess.subscribe_flag(self, rc.ESTOP, inprocess.combined_flag(self.on_estop), rc.LATCHED_QOS)
         fastcdr.subscribe(self, JointState, rc.MOTOR_COMMAND, fastcdr.decode_joint_state, self.on_motor_command, q,
                           on_error=lambda buf: self.core._reject('command_size'))
         self.create_subscription(Float64MultiArray, rc.TORQUE_COMMAND, self.on_torque_command, q)
@@ -231,7 +234,6 @@ class DriverNode(Node):
             inprocess.subscribe_raw(self, Float64, rc.SAFETY_INDEX, self.on_heartbeat_raw, q)
         else:
             self.create_subscription(Float64, rc.SAFETY_INDEX, self.on_heartbeat, q)
-        self.create_subscription(Bool, rc.ESTOP, self.on_estop, rc.LATCHED_QOS)
         self.create_subscription(WrenchStamped, rc.PATIENT_FORCE, self.on_patient_force, q)
         self.create_service(Trigger, rc.DRIVER_RESET, self.on_reset)
         self.core.publish_brake(self.core.brake.stopped)
@@ -307,9 +309,9 @@ class DriverNode(Node):
         self.events += 1
         self.core.heartbeat(fastcdr.read_float64(buf))
 
-    def on_estop(self, msg: Bool):
+    def on_estop(self, latched: bool):
         self.events += 1
-        self.core.estop(msg.data)
+        self.core.estop(latched)
 
     def on_patient_force(self, msg: WrenchStamped):
         self.events += 1

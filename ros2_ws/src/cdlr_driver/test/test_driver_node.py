@@ -42,7 +42,7 @@ def motor_command(effort, velocity=(), stamp_ns=0, names=('motor_1', 'motor_2', 
 
 def test_messages_reach_the_core_and_periods_apply_its_decisions(make_node, tmp_path):
     from geometry_msgs.msg import WrenchStamped
-    from std_msgs.msg import Bool, Float64, Float64MultiArray
+    from std_msgs.msg import Float64, Float64MultiArray
     from std_srvs.srv import Trigger
     stats = tmp_path / 'stats.json'
     node = make_node(stats_file=str(stats), diagnostics_rate=100.0, heartbeat_timeout=10.0)   # wall s: no load flake
@@ -66,12 +66,12 @@ def test_messages_reach_the_core_and_periods_apply_its_decisions(make_node, tmp_
         node.advance()
         node.publish_sensors()
     assert core.step_index == 16 and core.elapsed == pytest.approx(0.016) and not core.brake.engaged
-    node.on_estop(Bool(data=True))
+    node.on_estop(True)
     node.advance()
     response = node.on_reset(Trigger.Request(), Trigger.Response())
     assert response.success
     assert response.message == 'driver watchdog latches cleared; still braked by the supervisor e-stop'
-    node.on_estop(Bool(data=False))
+    node.on_estop(False)
     assert not core.brake.engaged
     node.close()
     report = json.loads(stats.read_text())

@@ -153,7 +153,7 @@ class SupervisorNode(Node):
         tracker_q = deep if p['lockstep'] else q
         self.pub_index = inprocess.publisher(self, Float64, rc.SAFETY_INDEX, q)       # composed: in process too
         self.pub_diag = self.create_publisher(DiagnosticArray, rc.SAFETY_DIAGNOSTICS, rc.STATUS_QOS)
-        self.pub_estop = self.create_publisher(Bool, rc.ESTOP, rc.LATCHED_QOS)
+        self.pub_estop = inprocess.publisher(self, Bool, rc.ESTOP, rc.LATCHED_QOS)    # composed: in its order too
         self.sync = rc.StampSync(self.on_sample, exact=p['sync_mode'] == 'exact')
         # the hot streams as CDR bytes (cdlr_common.fastcdr; the same bytes rclpy would write)
         self.fast = fastcdr.ENABLED
