@@ -206,12 +206,19 @@ def _garbage_messages(rc):
 
 
 def _publish_loop(g, pubs, rate_hz: float, seconds: float) -> float:
-    """Publish pubs[i] = (publisher, [messages]) round robin at rate_hz each; returns achieved rate (per publisher)."""
+    """Publish pubs[i] = (publisher, [messages]) round robin at up to rate_hz each; returns the achieved rate
+    (per publisher).
+
+    Paced in 10 ms batches; after a stall of this process the schedule restarts from now instead of catching
+    up: a catch-up sent ~20 batches at one instant, 100 garbage commands within 30 ms where 15 were meant,
+    which pushed the controller's command out of the driver's 50-deep queue and braked the garbage-command
+    scenario on command_timeout (a clean-clone run under load, 2026-12-25)."""
     period = 1.0 / rate_hz
     batch = max(1, int(round(rate_hz * 0.01)))        # 10 ms batches
     t0 = time.monotonic()
     n = 0
     k = 0
+    target = t0
     while time.monotonic() - t0 < seconds:
         for pub, msgs in pubs:
             for j in range(batch):
@@ -221,7 +228,9 @@ def _publish_loop(g, pubs, rate_hz: float, seconds: float) -> float:
                 pub.publish(m)
         k += batch
         n += batch
-        target = t0 + n * period
+        target += batch * period
+        if target < time.monotonic():          # behind: the next batch a whole batch period from now, no burst
+            target = time.monotonic() + batch * period
         g.spin_until(lambda: time.monotonic() >= target, max(0.0, target - time.monotonic()) + 0.001)  # noqa: B023
     return n / (time.monotonic() - t0)
 

@@ -62,3 +62,29 @@ def test_a_parameter_fault_is_timed_by_the_drivers_own_marks():
     counters = {'fault_nan_burst_sim_t': 1.502}
     assert fb._parameter_fault_instant(sc, counters, marks, 3) == (7, 1.502)
     assert fb._parameter_fault_instant(sc, {}, {}, 3) == (3, None)
+
+
+def test_the_publish_loop_paces_and_does_not_burst_after_its_own_stall(monkeypatch):
+    """500 Hz in 10 ms batches; a 100 ms stall of the publisher is not caught up with a burst."""
+    now = [0.0]
+    sent = []
+
+    class Pub:
+        def publish(self, m):
+            sent.append(now[0])
+
+    class Graph:
+        probe = None
+
+        def spin_until(self, predicate, timeout):
+            now[0] += timeout               # the wait passes
+            if len(sent) == 25:             # the fifth batch: this process stalls for 100 ms
+                now[0] += 0.1
+            return predicate()
+
+    monkeypatch.setattr(fb.time, 'monotonic', lambda: now[0])
+    rate = fb._publish_loop(Graph(), [(Pub(), [object()])], 500.0, 0.5)
+    batches = sorted(set(sent))
+    assert all(sent.count(t) == 5 for t in batches)                       # 5 messages per batch, never more
+    assert min(b - a for a, b in zip(batches, batches[1:])) >= 0.0099     # and never two batches at once
+    assert rate < 500.0                                                   # the stall's messages are not made up
