@@ -34,9 +34,9 @@ cdlr_common.node.make_executor) serves in arrival order, which one publisher's
 messages keep. (With CDLR_EXECUTOR=single an executor serves the ready
 subscriptions in creation order: the node subscribes to the e-stop before
 the S_index and to the brake after the streams, right unless messages of
-two samples wait at once.) Not so: a sample whose inputs were in before the
-stop arrived is computed frozen or not depending on the arrival, and a stop
-is never applied later than one sample after it is served.
+two samples wait at once.) A flag served out of that order (lost on the
+loopback and repaired by the reliable QoS) falls on a later sample, never an
+earlier one.
 A clear (the reset) applies when served. Otherwise (wall clock) a flag applies
 when it arrives.
 
