@@ -163,6 +163,9 @@ PARAMS = [
 FAULT_PREFIX = 'fault.'
 
 
+RUN_END_ACK_TIMEOUT = 0.5   # s the driver waits, at most, for every reader to acknowledge the end of its run
+
+
 class DriverNode(Node):
     """The ROS shell of DriverCore (core.py) and SimulatedHardware (hardware.py)."""
 
@@ -447,9 +450,16 @@ class DriverNode(Node):
         DriverLoop(self.core, self.loop_settings, io).run(should_stop)
 
     def announce_run_end(self):
-        """The run is over (DriverLoop): latched on topics.DRIVER_RUN_ENDED, and in a last diagnostics message."""
+        """The run is over (DriverLoop): latched on topics.DRIVER_RUN_ENDED, and in a last diagnostics message.
+
+        The node is destroyed soon after: the announcement is waited for until every reader has acknowledged
+        it (RUN_END_ACK_TIMEOUT at most), or a reader whose copy was lost on the loopback never gets the
+        repair (a clean-clone run: a probe received the latched False but not the True)."""
         self.pub_run_ended.publish(Bool(data=True))
         self.publish_diagnostics()
+        from rclpy.duration import Duration
+        if not self.pub_run_ended.wait_for_all_acked(Duration(nanoseconds=int(RUN_END_ACK_TIMEOUT * 1e9))):
+            self.get_logger().warning(f'run end not acknowledged by every reader within {RUN_END_ACK_TIMEOUT} s')
 
     def _sensor_readers(self) -> tuple[int, int, int]:
         return (self.pub_enc.get_subscription_count(), self.pub_ten.get_subscription_count(),

@@ -151,3 +151,24 @@ def test_the_loopback_bus_needs_its_ports(make_node):
     import cdlr_common as rc
     with pytest.raises(rc.ParameterError, match='canopen.port'):
         make_node(backend='canopen', **{'canopen.interface': 'loopback'})
+
+
+def test_the_run_end_is_waited_for_until_every_reader_acknowledged_it(make_node):
+    node = make_node()
+    calls = []
+    real = node.pub_run_ended
+
+    class Spy:
+        def publish(self, msg):
+            calls.append(('publish', msg.data))
+            real.publish(msg)
+
+        def wait_for_all_acked(self, timeout):
+            calls.append(('acked', timeout.nanoseconds))
+            return real.wait_for_all_acked(timeout)
+
+    node.pub_run_ended = Spy()
+    node.announce_run_end()
+    from cdlr_driver.driver_node import RUN_END_ACK_TIMEOUT
+    assert calls == [('publish', True), ('acked', int(RUN_END_ACK_TIMEOUT * 1e9))]
+    node.close()
