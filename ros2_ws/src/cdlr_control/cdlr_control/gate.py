@@ -75,8 +75,6 @@ class ControlGate:
         self.index_count = 0                # S_index samples received
         self.index_history: dict[int, float] = {}   # lockstep: sequence number -> S_index
         self.index_rx_t: float | None = None        # sensor time of the last sample when the index arrived
-        self.estop = False                  # some path says e-stop (as served; it may apply from a later sample)
-        self.brake = False
         self._estop_paths: dict[str, int | None] = {}     # path -> from which sample it holds (None: clear)
         self._brake_paths: dict[str, int | None] = {}
         self.encoders_received = 0          # lockstep: encoder samples received (the brake's reference)
@@ -84,6 +82,16 @@ class ControlGate:
         self.last_t = 0.0                   # sensor time of the last computed sample
         self.processed = 0                  # samples computed
         self.pending: deque = deque()       # samples waiting for their S_index (lockstep)
+
+    @property
+    def estop(self) -> bool:
+        """Some path says e-stop (as served; in lockstep it may apply from a later sample)."""
+        return any(v is not None for v in self._estop_paths.values())
+
+    @property
+    def brake(self) -> bool:
+        """Some path says the driver brakes."""
+        return any(v is not None for v in self._brake_paths.values())
 
     @property
     def paired(self) -> bool:
@@ -108,12 +116,10 @@ class ControlGate:
     def set_estop(self, on: bool, path: str = 'dds') -> None:
         """The supervisor's e-stop by one path ('dds', 'bus'); a repeat keeps the sample it applies from."""
         self._set(self._estop_paths, on, path, self.index_count + 1)
-        self.estop = any(v is not None for v in self._estop_paths.values())
 
     def set_brake(self, on: bool, path: str = 'dds') -> None:
         """The driver's brake by one path; a repeat keeps the sample it applies from."""
         self._set(self._brake_paths, on, path, self.encoders_received)
-        self.brake = any(v is not None for v in self._brake_paths.values())
 
     def _set(self, paths: dict, on: bool, path: str, paired_start: int) -> None:
         """One path's flag: a new stop applies from paired_start (lockstep) or at once; a repeat, or the same

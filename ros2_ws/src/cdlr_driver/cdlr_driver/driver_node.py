@@ -227,8 +227,8 @@ class DriverNode(Node):
         self.fast = fastcdr.ENABLED
         self.enc_encoders = fastcdr.JointStateEncoder(rc.MOTOR_NAMES)
         self.enc_tensions = fastcdr.JointStateEncoder(rc.CABLE_NAMES)
-        # the e-stop first: an executor serves the ready subscriptions in creation order, so an e-stop that came
-        # with the heartbeat (the supervisor publishes it first) is applied before it, whatever the wait saw
+        # the e-stop first: the supervisor publishes it before the heartbeat, the EventsExecutor serves in arrival
+        # order, and CDLR_EXECUTOR=single serves ready subscriptions in creation order, so it is applied first
         inprocess.subscribe_flag(self, rc.ESTOP, inprocess.combined_flag(self.on_estop), rc.LATCHED_QOS)
         fastcdr.subscribe(self, JointState, rc.MOTOR_COMMAND, fastcdr.decode_joint_state, self.on_motor_command, q,
                           on_error=lambda buf: self.core._reject('command_size'))
